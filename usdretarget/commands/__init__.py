@@ -1,0 +1,16 @@
+"""CLI subcommands: one module per command, each exposing ``register(subparsers)``.
+
+``register`` adds an ``argparse`` sub-parser and sets ``func=callable(args) -> int`` (the exit code) on it.
+"""
+
+COMMAND_MODULES = (
+    "demo",
+    "run",
+    "nodes",
+    "graph",
+    "diff",
+    "check",
+    "import_llf",
+    "import_c3d",
+    "label",
+)
