@@ -1,0 +1,82 @@
+"""Optical marker capture as read from a file (pure numpy): the common result of the TRC and C3D readers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from usdretarget.errors import InputError
+
+METERS_PER_UNIT = {
+    "m": 1.0,
+    "meter": 1.0,
+    "meters": 1.0,
+    "dm": 0.1,
+    "cm": 0.01,
+    "mm": 0.001,
+    "in": 0.0254,
+    "inch": 0.0254,
+    "inches": 0.0254,
+    "ft": 0.3048,
+}
+"""Length units found in capture files (lower-case) and their size in meters."""
+
+
+def meters_per_unit(units: str, *, source: Path | str = "") -> float:
+    """Meters per unit of a capture file's units string (``mm``, ``cm``, ``m`` ...); unknown -> InputError."""
+    key = units.strip().lower()
+    if key not in METERS_PER_UNIT:
+        raise InputError(f"{source}: unknown length units {units.strip()!r} (known: {', '.join(sorted(METERS_PER_UNIT))})")
+    return METERS_PER_UNIT[key]
+
+
+@dataclass
+class MarkerCapture:
+    """Marker trajectories of one capture file.
+
+    names (M,) marker labels; points (T, M, 3) float64 in the file's units (entries where ``valid`` is False are
+    0 and must not be used); valid (T, M) bool (False in gaps); frames (T,) int frame numbers of the file
+    (consecutive at ``rate``); rate capture rate in Hz; units the file's length units and meters_per_unit their
+    size; source the file read.
+    """
+
+    names: tuple[str, ...]
+    points: np.ndarray
+    valid: np.ndarray
+    frames: np.ndarray
+    rate: float
+    units: str
+    meters_per_unit: float
+    source: Path
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def times_s(self) -> np.ndarray:
+        """(T,) seconds from the first frame."""
+        return (self.frames - self.frames[0]) / float(self.rate)
+
+    def points_m(self) -> np.ndarray:
+        """(T, M, 3) points in meters (gaps 0)."""
+        return self.points * self.meters_per_unit
+
+
+def check_names(names, source) -> tuple[str, ...]:
+    """Strip marker names; empty or duplicate names -> InputError naming the file."""
+    out = tuple(str(n).strip() for n in names)
+    for i, name in enumerate(out):
+        if not name:
+            raise InputError(f"{source}: marker {i + 1} has no name")
+    seen: dict[str, int] = {}
+    for i, name in enumerate(out):
+        if name in seen:
+            raise InputError(f"{source}: marker name {name!r} is used twice (markers {seen[name] + 1} and {i + 1})")
+        seen[name] = i
+    return out
+
+
+__all__ = ["METERS_PER_UNIT", "MarkerCapture", "check_names", "meters_per_unit"]
