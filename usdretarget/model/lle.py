@@ -19,6 +19,7 @@ import scipy.sparse as sp
 
 from usdretarget.model._validation import check_matrix, check_positive_int, check_random_state
 from usdretarget.model.kernel import sq_dists
+from usdretarget.model.sgplvm import latent_rows
 
 __all__ = ["lle_weights", "select_unlabeled", "LLEPrior", "build_lle_prior", "nearest_neighbors"]
 
@@ -230,14 +231,6 @@ class LLEPrior:
     def grad(self, Z: np.ndarray) -> np.ndarray:
         """∂/∂Z of ½ tr(ZᵀLZ) = L Z (L is symmetric), (N, dz)."""
         return np.asarray(self.L @ Z)
-
-
-def latent_rows(n_labeled: int, n_x: int, n_y: int) -> tuple[np.ndarray, np.ndarray]:
-    """(x_rows, y_rows) for the [labelled | X-only | Y-only] layout."""
-    l, m, n = n_labeled, n_x, n_y
-    x_rows = np.arange(l + m)
-    y_rows = np.concatenate([np.arange(l), np.arange(l + m, l + m + n)])
-    return x_rows, y_rows
 
 
 def build_lle_prior(Xn_all, Yn_all, n_labeled: int, *, n_neighbors: int = 8, reg: float = 1e-3) -> LLEPrior:

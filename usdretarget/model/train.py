@@ -1,0 +1,397 @@
+"""Training of the shared GPLVM (ALGORITHM.md, "Kernel and GP likelihood" and "Training" [P]).
+
+Minimises over Z (N, dz), log Φ_X and log Φ_Y:
+
+    E = NLL_X(Z[x_rows]) + NLL_Y(Z[y_rows]) + ½ tr(ZᵀLZ)
+
+with NLL(Z, D) = d/2·log|K| + ½·tr(K⁻¹DDᵀ) (the constant N·d/2·log 2π omitted), K = K_f + I/θ3 the RBF +
+white-noise kernel of :mod:`usdretarget.model.kernel`, and L = MᵀM + I the LLE prior (:mod:`.lle`);
+``prior=None`` is the supervised shared GPLVM with the plain ‖Z‖²/2 prior (L = I).
+
+Exact GP: Cholesky with jitter retries, the inverse formed from the factor (LAPACK potri), never ``inv``.
+When d > N the optimiser only ever sees the N×N matrix DDᵀ, computed once.  Gradients (ALGORITHM.md):
+G = ∂NLL/∂K = ½(d·K⁻¹ − K⁻¹DDᵀK⁻¹), P = G∘K_f,
+∂/∂Z = −2θ2·(diag(P𝟙)·Z − P·Z), ∂/∂log θ1 = ΣP, ∂/∂log θ2 = −θ2/2·Σ(P∘R²), ∂/∂log θ3 = −tr(G)/θ3.
+The optimiser is L-BFGS-B over [Z, log Φ_X, log Φ_Y] with log θ3 ≤ log theta3_max [C], run with BLAS limited to
+one thread (these N×N operations are ~10× slower multi-threaded on a small machine).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg.lapack as lapack
+from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
+
+from usdretarget.model._validation import check_matrix, check_positive_int, check_random_state, check_vector
+from usdretarget.model.kernel import sq_dists
+from usdretarget.model.lle import LLEPrior
+from usdretarget.model.sgplvm import SharedGPLVM, latent_rows
+
+__all__ = [
+    "train",
+    "pca_init",
+    "gp_nll",
+    "gp_nll_grad",
+    "shared_energy",
+    "GPData",
+    "cholesky_jitter",
+    "THETA_INIT",
+    "MAX_ITER",
+]
+
+log = logging.getLogger("usdretarget.model.train")
+
+THETA_INIT = (1.0, 1.0, 100.0)  # [P] (θ1, θ2, θ3) for both GPs
+MAX_ITER = 250  # [C] L-BFGS-B iterations: converged to ~1e-4 relative energy at the paper's size in < 0.5 s
+# [C] box on log θ beyond the θ3 cap: keeps exp() finite and K well defined; far outside any sensible value
+_LOG_THETA_MIN = np.log([1e-6, 1e-6, 1e-2])
+_LOG_THETA_MAX = np.log([1e6, 1e6, np.inf])
+
+
+# ------------------------------------------------------------------------------------------------ exact GP NLL
+def cholesky_jitter(K: np.ndarray, *, max_tries: int = 6) -> tuple[np.ndarray, float]:
+    """Lower Cholesky factor of the SPD matrix K (n, n), with jitter retries.
+
+    Tries K, then K + j·I with j = 1e-10·mean(diag K) growing ×100 per retry.  Returns (L, jitter used).
+    Raises ``np.linalg.LinAlgError`` when every retry fails.  K is not modified.
+    """
+    c, info = lapack.dpotrf(K, lower=1, clean=1, overwrite_a=0)
+    if info == 0:
+        return c, 0.0
+    base = 1e-10 * float(np.mean(np.diag(K))) if np.all(np.isfinite(K)) else np.nan
+    if not np.isfinite(base) or base <= 0:
+        raise np.linalg.LinAlgError("kernel matrix is not finite / positive: Cholesky impossible")
+    jitter = base
+    for _ in range(max_tries):
+        Kj = K.copy()
+        Kj[np.diag_indices_from(Kj)] += jitter
+        c, info = lapack.dpotrf(Kj, lower=1, clean=1, overwrite_a=1)
+        if info == 0:
+            log.debug("Cholesky needed jitter %.3g", jitter)
+            return c, jitter
+        jitter *= 100.0
+    raise np.linalg.LinAlgError(f"kernel matrix not positive definite even with jitter {jitter / 100:.3g}")
+
+
+def _inverse_from_cholesky(c: np.ndarray) -> np.ndarray:
+    """K⁻¹ (symmetric, full) from the lower Cholesky factor c of K (LAPACK potri)."""
+    Kinv, info = lapack.dpotri(c, lower=1)
+    if info != 0:  # pragma: no cover - potri only fails on a singular factor, which potrf excludes
+        raise np.linalg.LinAlgError(f"dpotri failed (info={info})")
+    Kinv = np.tril(Kinv)
+    Kinv += np.tril(Kinv, -1).T
+    return Kinv
+
+
+@dataclass
+class GPData:
+    """What the likelihood needs of a GP's data D (N, d): d and either D itself or S = DDᵀ (N, N).
+
+    ``GPData.from_data(D)`` keeps D when d <= N (cheaper) and otherwise forms S once [R: the NLL depends on D
+    only through DDᵀ]; the optimiser never touches D again.
+    """
+
+    d: int
+    D: np.ndarray | None = None
+    S: np.ndarray | None = None
+
+    @classmethod
+    def from_data(cls, D: np.ndarray) -> "GPData":
+        D = np.asarray(D, dtype=np.float64)
+        N, d = D.shape
+        if d > N:
+            return cls(d=d, S=D @ D.T)
+        return cls(d=d, D=np.ascontiguousarray(D))
+
+    @classmethod
+    def from_gram(cls, DDt: np.ndarray, d: int) -> "GPData":
+        return cls(d=int(d), S=np.asarray(DDt, dtype=np.float64))
+
+    @property
+    def n(self) -> int:
+        return int((self.D if self.D is not None else self.S).shape[0])
+
+
+def _nll_core(Z: np.ndarray, theta: np.ndarray, data: GPData, want_grad: bool = True):
+    """(nll, dZ (N, dz), dlogθ (3,)) of one GP; see the module docstring for the formulas."""
+    t1, t2, t3 = theta
+    R2 = sq_dists(Z)
+    Kf = np.exp(-0.5 * t2 * R2)
+    Kf *= t1
+    K = Kf.copy()
+    K[np.diag_indices_from(K)] += 1.0 / t3
+    c, _ = cholesky_jitter(K)
+    logdet = 2.0 * float(np.sum(np.log(np.diag(c))))
+    Kinv = _inverse_from_cholesky(c)
+    d = data.d
+    if data.S is not None:
+        KiS = Kinv @ data.S
+        quad = float(np.trace(KiS))
+        aaT = KiS @ Kinv if want_grad else None
+    else:
+        alpha = Kinv @ data.D
+        quad = float(np.sum(alpha * data.D))
+        aaT = alpha @ alpha.T if want_grad else None
+    nll = 0.5 * d * logdet + 0.5 * quad
+    if not want_grad:
+        return nll, None, None
+    G = Kinv
+    G *= 0.5 * d
+    aaT *= 0.5
+    G -= aaT  # G = ½(d K⁻¹ − ααᵀ)
+    trG = float(np.trace(G))
+    P = G * Kf
+    rowsum = P.sum(axis=1)
+    dZ = (P @ Z) - rowsum[:, None] * Z
+    dZ *= 2.0 * t2
+    dlog = np.array([float(rowsum.sum()), -0.5 * t2 * float(np.sum(P * R2)), -trG / t3])
+    return nll, dZ, dlog
+
+
+def _gp_data(D=None, DDt=None, d=None) -> GPData:
+    if (D is None) == (DDt is None):
+        raise ValueError("give exactly one of D (N, d) or DDt (N, N) with d")
+    if D is not None:
+        return GPData.from_data(check_matrix(D, "D"))
+    if d is None:
+        raise ValueError("d (the number of data columns) is required with DDt")
+    return GPData.from_gram(check_matrix(DDt, "DDt"), check_positive_int(d, "d"))
+
+
+def gp_nll_grad(Z, theta, *, D=None, DDt=None, d=None):
+    """NLL of one GP and its gradients: returns (nll, dZ (N, dz), dlogθ (3,)).
+
+    Z      (N, dz) latents; theta (θ1, θ2, θ3) natural units.
+    D      (N, d) data, or DDt (N, N) = D Dᵀ together with d.
+    nll = d/2·log|K| + ½·tr(K⁻¹DDᵀ) (without the constant N·d/2·log 2π); the gradient is with respect to Z and
+    to log θ (the optimiser's variables).
+    """
+    Z = check_matrix(Z, "Z")
+    theta = check_vector(theta, "theta", size=3)
+    data = _gp_data(D, DDt, d)
+    if data.n != Z.shape[0]:
+        raise ValueError(f"Z has {Z.shape[0]} rows but the data has {data.n}")
+    return _nll_core(Z, theta, data)
+
+
+def gp_nll(Z, theta, *, D=None, DDt=None, d=None) -> float:
+    """The NLL alone (see :func:`gp_nll_grad`)."""
+    Z = check_matrix(Z, "Z")
+    theta = check_vector(theta, "theta", size=3)
+    return _nll_core(Z, theta, _gp_data(D, DDt, d), want_grad=False)[0]
+
+
+# ------------------------------------------------------------------------------------------------ total energy
+class _Energy:
+    """E and ∂E over the packed vector p = [Z.ravel(), log Φ_X, log Φ_Y]."""
+
+    def __init__(self, data_x: GPData, data_y: GPData, x_rows, y_rows, N: int, dz: int, L):
+        self.data_x, self.data_y = data_x, data_y
+        self.x_rows, self.y_rows = x_rows, y_rows
+        self.N, self.dz = N, dz
+        self.L = L  # sparse (N, N) or None for the identity
+        self.n_eval = 0
+        self.last = (None, np.nan)
+
+    def unpack(self, p):
+        nz = self.N * self.dz
+        return p[:nz].reshape(self.N, self.dz), np.exp(p[nz : nz + 3]), np.exp(p[nz + 3 : nz + 6])
+
+    def parts(self, Z, theta_x, theta_y):
+        ex, gzx, gtx = _nll_core(Z[self.x_rows], theta_x, self.data_x)
+        ey, gzy, gty = _nll_core(Z[self.y_rows], theta_y, self.data_y)
+        LZ = Z.copy() if self.L is None else np.asarray(self.L @ Z)
+        ep = 0.5 * float(np.sum(Z * LZ))
+        gZ = LZ
+        gZ[self.x_rows] += gzx
+        gZ[self.y_rows] += gzy
+        return ex + ey + ep, gZ, gtx, gty, (ex, ey, ep)
+
+    def __call__(self, p):
+        self.n_eval += 1
+        Z, tx, ty = self.unpack(p)
+        try:
+            E, gZ, gtx, gty, _ = self.parts(Z, tx, ty)
+        except np.linalg.LinAlgError:
+            return np.inf, np.zeros_like(p)
+        if not np.isfinite(E):
+            return np.inf, np.zeros_like(p)
+        return E, np.concatenate([gZ.ravel(), gtx, gty])
+
+
+def shared_energy(Z, theta_x, theta_y, Xn_all, Yn_all, *, n_labeled: int, prior: LLEPrior | None = None):
+    """The training energy and its gradients: (E, dZ (N, dz), dlogΦ_X (3,), dlogΦ_Y (3,), (NLL_X, NLL_Y, prior)).
+
+    Same arguments as :func:`train` (with Z in place of Z0 and Φ in natural units).
+    """
+    Xn_all, Yn_all, Z, l, m, n, x_rows, y_rows = _check_train_inputs(Xn_all, Yn_all, Z, n_labeled, prior, "Z")
+    theta_x = check_vector(theta_x, "theta_x", size=3)
+    theta_y = check_vector(theta_y, "theta_y", size=3)
+    f = _Energy(GPData.from_data(Xn_all), GPData.from_data(Yn_all), x_rows, y_rows, Z.shape[0], Z.shape[1],
+                None if prior is None else prior.L)
+    return f.parts(Z, theta_x, theta_y)
+
+
+def _check_train_inputs(Xn_all, Yn_all, Z0, n_labeled, prior, z_name="Z0"):
+    Xn_all = check_matrix(Xn_all, "Xn_all")
+    Yn_all = check_matrix(Yn_all, "Yn_all")
+    Z0 = check_matrix(Z0, z_name)
+    if isinstance(n_labeled, bool) or not isinstance(n_labeled, (int, np.integer)):
+        raise ValueError(f"n_labeled must be an integer, got {n_labeled!r}")
+    l = int(n_labeled)
+    if l < 1:
+        raise ValueError(f"n_labeled must be >= 1 (no labelled pairs), got {l}")
+    if l > Xn_all.shape[0] or l > Yn_all.shape[0]:
+        raise ValueError(
+            f"n_labeled={l} exceeds the rows of Xn_all ({Xn_all.shape[0]}) or Yn_all ({Yn_all.shape[0]})"
+        )
+    m, n = Xn_all.shape[0] - l, Yn_all.shape[0] - l
+    N = l + m + n
+    if Z0.shape[0] != N:
+        raise ValueError(
+            f"{z_name} must have n_labeled + (rows of Xn_all - n_labeled) + (rows of Yn_all - n_labeled) = {N} rows "
+            f"in the order [labelled | X-only | Y-only], got {Z0.shape[0]}"
+        )
+    if prior is not None:
+        if not isinstance(prior, LLEPrior):
+            raise ValueError(f"prior must be an LLEPrior or None, got {type(prior).__name__}")
+        if (prior.n_labeled, prior.n_x, prior.n_y) != (l, m, n):
+            raise ValueError(
+                f"prior was built for (n_labeled, n_x, n_y) = {(prior.n_labeled, prior.n_x, prior.n_y)} but the "
+                f"data give {(l, m, n)}"
+            )
+    x_rows, y_rows = latent_rows(l, m, n)
+    return Xn_all, Yn_all, Z0, l, m, n, x_rows, y_rows
+
+
+# ------------------------------------------------------------------------------------------------ training
+def train(
+    Xn_all,
+    Yn_all,
+    Z0,
+    *,
+    n_labeled: int,
+    prior: LLEPrior | None = None,
+    theta_init=THETA_INIT,
+    theta_x_init=None,
+    theta_y_init=None,
+    theta3_max: float = 1e4,
+    max_iter: int = MAX_ITER,
+    ftol: float = 1e-9,
+    gtol: float = 1e-5,
+    callback=None,
+) -> SharedGPLVM:
+    """Fit the shared GPLVM.  Returns a :class:`~usdretarget.model.sgplvm.SharedGPLVM`.
+
+    Xn_all   (l+m, dx) normalised [X_l; X_u]; Yn_all (l+n, dy) normalised [Y_l; Y_u] (labelled rows first).
+    Z0       (N, dz) initial latents, N = l+m+n, order [labelled | X-only | Y-only] (``align_init`` or
+             ``pca_init``).
+    n_labeled  l >= 1.
+    prior    the LLEPrior (default model, [P]); None -> supervised shared GPLVM with prior ‖Z‖²/2.
+    theta_init  (θ1, θ2, θ3) for both GPs [P: (1, 1, 100)]; theta_x_init / theta_y_init override per GP.
+    theta3_max  [C] upper bound of each GP's noise precision θ3 (normalised units); left free it runs away and
+             makes the mappings stiff.
+    max_iter, ftol, gtol  L-BFGS-B iterations and its tolerances (scipy's ``maxiter``, ``ftol``, ``gtol``) [C].
+    callback optional ``callback(iteration, energy)`` after every iteration; returning True stops training.
+
+    The returned model holds X = Xn_all and Y = Yn_all, the final energy, the iteration count, the
+    per-iteration energies in ``history`` and optimiser details in ``info`` (message, converged, n_eval,
+    seconds, energy parts nll_x / nll_y / prior).
+    """
+    Xn_all, Yn_all, Z0, l, m, n, x_rows, y_rows = _check_train_inputs(Xn_all, Yn_all, Z0, n_labeled, prior)
+    max_iter = check_positive_int(max_iter, "max_iter")
+    if not (np.isfinite(theta3_max) and theta3_max > 0):
+        raise ValueError(f"theta3_max must be finite and > 0, got {theta3_max!r}")
+    tx0 = _theta0(theta_init if theta_x_init is None else theta_x_init, "theta_x_init", theta3_max)
+    ty0 = _theta0(theta_init if theta_y_init is None else theta_y_init, "theta_y_init", theta3_max)
+    N, dz = Z0.shape
+    t_start = time.perf_counter()
+    f = _Energy(GPData.from_data(Xn_all), GPData.from_data(Yn_all), x_rows, y_rows, N, dz,
+                None if prior is None else prior.L)
+    lo = np.minimum(_LOG_THETA_MIN, np.log(theta3_max))
+    hi = np.minimum(_LOG_THETA_MAX, [np.inf, np.inf, np.log(theta3_max)])
+    theta_bounds = [(float(a), float(b) if np.isfinite(b) else None) for a, b in zip(lo, hi)]
+    bounds = [(None, None)] * (N * dz) + theta_bounds * 2
+    p0 = np.concatenate([Z0.ravel(), np.log(tx0), np.log(ty0)])
+    history: list[float] = []
+
+    def _cb(intermediate_result):
+        history.append(float(intermediate_result.fun))
+        if callback is not None and callback(len(history), history[-1]) is True:
+            raise StopIteration
+
+    with threadpool_limits(limits=1):
+        E0 = f(p0)[0]
+        if not np.isfinite(E0):
+            raise ValueError("Z0 / theta_init give a non-finite training energy (kernel matrix not positive definite)")
+        res = minimize(f, p0, jac=True, method="L-BFGS-B", bounds=bounds, callback=_cb,
+                       options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol, "maxcor": 20})
+        Z, tx, ty = f.unpack(res.x)
+        E, _, _, _, (ex, ey, ep) = f.parts(Z, tx, ty)
+    seconds = time.perf_counter() - t_start
+    log.info("trained shared GPLVM: N=%d dz=%d, %d iterations, E %.6g -> %.6g (%s) in %.3f s",
+             N, dz, res.nit, E0, E, res.message, seconds)
+    info = {
+        "message": str(res.message),
+        "converged": bool(res.success),
+        "n_eval": int(f.n_eval),
+        "seconds": seconds,
+        "energy_init": float(E0),
+        "nll_x": float(ex),
+        "nll_y": float(ey),
+        "prior": float(ep),
+        "supervised": prior is None,
+        "theta3_max": float(theta3_max),
+    }
+    return SharedGPLVM(
+        Z=Z.copy(), n_labeled=l, n_x=m, n_y=n, x_rows=x_rows, y_rows=y_rows, X=Xn_all, Y=Yn_all,
+        theta_x=tx, theta_y=ty, energy=float(E), n_iter=int(res.nit), history=history, info=info,
+    )
+
+
+def _theta0(theta, name, theta3_max):
+    theta = check_vector(theta, name, size=3).copy()
+    if np.any(theta <= 0):
+        raise ValueError(f"{name} must be > 0, got {tuple(theta)}")
+    if theta[2] > theta3_max:
+        log.info("%s: θ3=%g above theta3_max=%g, clipped", name, theta[2], theta3_max)
+        theta[2] = theta3_max
+    return theta
+
+
+def pca_init(Xn, Yn, latent_dim: int = 8, *, random_state=None) -> np.ndarray:
+    """Initial latents for the supervised shared GPLVM: PCA of the joined labelled pairs [C].
+
+    Xn (l, dx), Yn (l, dy) normalised labelled rows.  Each space is divided by the square root of its total
+    variance first, so both weigh equally however many columns they have; the first dz principal components
+    are scaled to unit variance.  When dz exceeds the rank, the missing columns are small random values
+    (std 0.01, ``random_state``) so that the optimiser can grow them.  Returns Z0 (l, dz).
+    """
+    Xn = check_matrix(Xn, "Xn")
+    Yn = check_matrix(Yn, "Yn")
+    if Xn.shape[0] != Yn.shape[0]:
+        raise ValueError(f"Xn and Yn must have the same number of rows, got {Xn.shape[0]} and {Yn.shape[0]}")
+    dz = check_positive_int(latent_dim, "latent_dim")
+    blocks = []
+    for A in (Xn, Yn):
+        A = A - A.mean(axis=0)
+        tot = float(np.sum(A * A)) / max(A.shape[0], 1)
+        blocks.append(A / np.sqrt(tot) if tot > 0 else A)
+    J = np.hstack(blocks)
+    U, s, _ = np.linalg.svd(J, full_matrices=False)
+    rank = int(np.sum(s > 1e-10 * (s[0] if s.size else 1.0)))
+    k = min(dz, rank)
+    Z = np.zeros((J.shape[0], dz))
+    Z[:, :k] = U[:, :k] * s[:k]
+    if k:
+        big = np.argmax(np.abs(Z[:, :k]), axis=0)
+        Z[:, :k] *= np.sign(Z[big, np.arange(k)])
+        Z[:, :k] /= Z[:, :k].std(axis=0)
+    if k < dz:
+        Z[:, k:] = 0.01 * check_random_state(random_state).standard_normal((J.shape[0], dz - k))
+    return Z
