@@ -25,7 +25,7 @@ __all__ = ["lle_weights", "select_unlabeled", "LLEPrior", "build_lle_prior", "ne
 
 log = logging.getLogger("usdretarget.model.lle")
 
-_BLOCK = 1024  # rows per block of the pairwise-distance computations (memory: _BLOCK x n doubles)
+_BLOCK = 512  # rows per block of the pairwise-distance computations (memory: _BLOCK x n doubles)
 
 
 def nearest_neighbors(U: np.ndarray, n_neighbors: int) -> np.ndarray:
@@ -40,10 +40,12 @@ def nearest_neighbors(U: np.ndarray, n_neighbors: int) -> np.ndarray:
         stop = min(start + _BLOCK, n)
         R2 = sq_dists(U[start:stop], U)
         R2[np.arange(stop - start), cols[start:stop]] = np.inf
-        # k <= n - 1, so the k smallest never include the row itself (set to inf)
-        part = np.argpartition(R2, n_neighbors - 1, axis=1)[:, :n_neighbors]
-        d = np.take_along_axis(R2, part, axis=1)
-        order = np.lexsort((part, d), axis=1)  # by distance, then index: deterministic
+        # kk <= n - 1, so the kk smallest never include the row itself (set to inf).  The expansion in sq_dists
+        # rounds (duplicates come out at ~1e-16, not 0): screen 2k candidates, then rank them by exact distances.
+        kk = min(n - 1, 2 * n_neighbors)
+        part = np.argpartition(R2, kk - 1, axis=1)[:, :kk]
+        d = ((U[part] - U[start:stop, None, :]) ** 2).sum(axis=2)
+        order = np.lexsort((part, d), axis=1)  # by exact distance, then index: deterministic
         out[start:stop] = np.take_along_axis(part, order, axis=1)[:, :n_neighbors]
     return out
 
