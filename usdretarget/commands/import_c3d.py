@@ -1,0 +1,70 @@
+"""``usdretarget import-c3d FILE.c3d|FILE.trc --out FILE.usda [--start FRAME] [--rigid NAME ...]``."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+log = logging.getLogger("usdretarget.commands.import_c3d")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "import-c3d",
+        help="import optical marker capture (C3D or TRC) as a USD marker set",
+        description=(
+            "Read a C3D file (needs the optional 'c3d' package: pip install usdretarget[c3d]) or a TRC file and "
+            "write a USD layer holding one marker set: a UsdGeom.Points with MocapMarkersAPI (marker names, "
+            "capture rate), time-sampled points in the file's units (metersPerUnit set from them) and per-frame "
+            "validity from the gaps. timeCodesPerSecond is the capture rate; time codes are the file's frame "
+            "numbers unless --start is given."
+        ),
+    )
+    p.add_argument("capture", metavar="FILE.c3d|FILE.trc", help="C3D or TRC marker file")
+    p.add_argument("--out", "-o", required=True, metavar="FILE.usda", help="layer to write (.usda/.usdc/.usd)")
+    p.add_argument("--start", type=float, default=None, metavar="FRAME", help="time code of the first frame")
+    p.add_argument("--name", help="name of the root prim (default: the file name)")
+    p.add_argument(
+        "--rigid", nargs="+", default=(), metavar="NAME", help="markers moving rigidly with the skull (head stabilisation)"
+    )
+    p.add_argument("--up-axis", choices=("Y", "Z"), help="upAxis to author on the layer (default: not authored)")
+    p.add_argument(
+        "--keep-zeros", action="store_true", help="C3D: treat points at exactly (0,0,0) as data, not gaps"
+    )
+    p.set_defaults(func=run)
+
+
+def read_capture(path: Path, *, keep_zeros: bool = False):
+    """Read a C3D or TRC file by its suffix (``.c3d``; ``.trc``/``.trc.gz``); other suffixes -> InputError."""
+    from usdretarget.errors import InputError
+
+    name = path.name.lower()
+    if name.endswith(".c3d"):
+        from usdretarget.io.c3d_reader import read_c3d
+
+        return read_c3d(path, zeros_are_gaps=not keep_zeros)
+    if name.endswith((".trc", ".trc.gz")):
+        from usdretarget.io.trc import read_trc
+
+        return read_trc(path)
+    raise InputError(f"{path}: unknown capture format (expected .c3d or .trc)")
+
+
+def run(args) -> int:
+    from usdretarget.io.to_usd import write_marker_capture
+
+    capture = read_capture(Path(args.capture), keep_zeros=args.keep_zeros)
+    out = write_marker_capture(
+        capture, Path(args.out), start=args.start, name=args.name, rigid_names=tuple(args.rigid), up_axis=args.up_axis
+    )
+    log.info(
+        "%s: %d markers x %d frames at %g Hz (%s), %d gaps, from %s",
+        out,
+        len(capture.names),
+        capture.n_frames,
+        capture.rate,
+        capture.units,
+        int((~capture.valid).sum()),
+        capture.source,
+    )
+    return 0

@@ -1,0 +1,268 @@
+"""Capture files into USD layers: a Live Link Face take as a SkelAnimation, a marker capture as a marker set.
+
+Every layer is built with the Sdf API inside an ``Sdf.ChangeBlock`` and saved atomically (export to a temporary
+file beside the output, then rename), so a failed import never leaves a partial file.
+
+Live Link Face take layer (defaultPrim = the SkelRoot)::
+
+    def SkelRoot "<name>"
+        def Skeleton "Skel"            joints ["root"], skel:animationSource -> Anim
+        def SkelAnimation "Anim"
+            uniform token[] blendShapes            52 camelCase ARKit names
+            float[] blendShapeWeights.timeSamples  valid rows only (no samples in tracking gaps)
+            bool retarget:valid.timeSamples         every row (False where tracking was lost)
+            float liveLinkFace:headYaw ... rightEyeRoll .timeSamples   radians, valid rows only
+
+Time code of a row = start + times_s * fps, exactly (the app's clock drifts by a fraction of a frame over a
+take, so codes are not whole numbers); with ``snap_tolerance`` > 0 (the CLI's ``--snap`` uses 0.5) codes are
+rounded to whole frames when every row lands within that many frames of one and no two rows share a frame.  Invalid rows
+carry no weight samples: readers must consult ``retarget:valid`` (interpolation across a gap is not data).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+from pxr import Gf, Sdf, Tf, Vt
+
+from usdretarget.errors import InputError
+from usdretarget.io.capture import MarkerCapture
+from usdretarget.io.llf import TIMECODE_FPS, LiveLinkTake
+
+log = logging.getLogger("usdretarget.io.to_usd")
+
+VALID_ATTR = "retarget:valid"
+ANGLE_NAMESPACE = "liveLinkFace"
+
+
+def _version() -> str:
+    from usdretarget import __version__
+
+    return __version__
+
+
+def take_time_codes(take: LiveLinkTake, fps: float = 30.0, start: float = 0.0, *, snap_tolerance: float = 0.0):
+    """(T,) stage time codes of a take's rows: start + times_s * fps; with snap_tolerance > 0 rounded to
+    whole frames when every row is within snap_tolerance frames of one and no two rows share a frame (else exact,
+    with a log message)."""
+    if not fps > 0:
+        raise InputError(f"--fps must be > 0 (got {fps})")
+    codes = start + take.times_s * float(fps)
+    rounded = np.round(codes)
+    if (
+        snap_tolerance > 0
+        and np.all(np.abs(codes - rounded) <= snap_tolerance)
+        and (codes.size < 2 or np.all(np.diff(rounded) > 0))
+    ):
+        return rounded
+    if snap_tolerance > 0:
+        log.warning("%s: rows do not fall on whole frames at %g fps; time codes kept exact", take.source, fps)
+    return codes
+
+
+def save_layer_atomic(layer: Sdf.Layer, out: str | Path) -> Path:
+    """Export ``layer`` to a temporary file beside ``out`` and rename it over ``out`` (same format by suffix)."""
+    out = Path(out)
+    if out.suffix not in (".usda", ".usdc", ".usd"):
+        raise InputError(f"{out}: output must end in .usda, .usdc or .usd")
+    if not out.parent.is_dir():
+        raise InputError(f"{out}: output folder {out.parent} does not exist")
+    tmp = out.with_name(f".{out.stem}.tmp{os.getpid()}{out.suffix}")
+    try:
+        if not layer.Export(str(tmp)):
+            raise InputError(f"{out}: could not write the layer")
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return out
+
+
+def _prim_name(name: str) -> str:
+    return Tf.MakeValidIdentifier(name) or "Take"
+
+
+def _spec(layer: Sdf.Layer, path: str, type_name: str) -> Sdf.PrimSpec:
+    spec = Sdf.CreatePrimInLayer(layer, Sdf.Path(path))
+    spec.specifier = Sdf.SpecifierDef
+    spec.typeName = type_name
+    return spec
+
+
+def _attr(prim: Sdf.PrimSpec, name: str, type_name, *, uniform=False, custom=False, default=None):
+    attr = Sdf.AttributeSpec(
+        prim, name, type_name, Sdf.VariabilityUniform if uniform else Sdf.VariabilityVarying, custom
+    )
+    if default is not None:
+        attr.default = default
+    return attr
+
+
+def live_link_take_layer(
+    take: LiveLinkTake,
+    *,
+    fps: float = 30.0,
+    start: float = 0.0,
+    name: str | None = None,
+    snap_tolerance: float = 0.0,
+) -> Sdf.Layer:
+    """An anonymous Sdf layer holding ``take`` as SkelRoot/Skeleton/SkelAnimation (see the module docstring).
+
+    fps is the layer's timeCodesPerSecond (and framesPerSecond); start the time code of the first row.
+    """
+    codes = take_time_codes(take, fps, start, snap_tolerance=snap_tolerance)
+    root_name = _prim_name(name or take.source.name.split(".")[0])
+    root = f"/{root_name}"
+    layer = Sdf.Layer.CreateAnonymous(f"{root_name}.usda")
+    valid = np.asarray(take.valid, bool)
+    n_invalid = int((~valid).sum())
+    with Sdf.ChangeBlock():
+        layer.defaultPrim = root_name
+        layer.timeCodesPerSecond = float(fps)
+        layer.framesPerSecond = float(fps)
+        layer.startTimeCode = float(codes[0])
+        layer.endTimeCode = float(codes[-1])
+        layer.documentation = f"Live Link Face take {take.source.name} imported by usdretarget {_version()}"
+        layer.customLayerData = {
+            "startTimecode": take.start_timecode,
+            "liveLinkFace": {
+                "sourceFile": take.source.name,
+                "startTimecode": take.start_timecode,
+                "startTimecodeSeconds": float(take.start_seconds),
+                "timecodeRate": float(TIMECODE_FPS),
+                "rows": int(take.n_frames),
+                "invalidRows": n_invalid,
+                "sampleRate": float(take.sample_rate),
+            },
+            "usdretarget": {"generator": f"usdretarget {_version()} import-llf", "validAttribute": VALID_ATTR},
+        }
+        _spec(layer, root, "SkelRoot")
+        skel = _spec(layer, f"{root}/Skel", "Skeleton")
+        anim_path = f"{root}/Skel/Anim"
+        _attr(skel, "joints", Sdf.ValueTypeNames.TokenArray, uniform=True, default=Vt.TokenArray(["root"]))
+        ident = Vt.Matrix4dArray([Gf.Matrix4d(1.0)])
+        _attr(skel, "bindTransforms", Sdf.ValueTypeNames.Matrix4dArray, uniform=True, default=ident)
+        _attr(skel, "restTransforms", Sdf.ValueTypeNames.Matrix4dArray, uniform=True, default=ident)
+        rel = Sdf.RelationshipSpec(skel, "skel:animationSource", False)
+        rel.targetPathList.explicitItems = [Sdf.Path(anim_path)]
+        skel.SetInfo("apiSchemas", Sdf.TokenListOp.CreateExplicit(["SkelBindingAPI"]))
+
+        anim = _spec(layer, anim_path, "SkelAnimation")
+        _attr(anim, "joints", Sdf.ValueTypeNames.TokenArray, uniform=True, default=Vt.TokenArray(["root"]))
+        _attr(anim, "translations", Sdf.ValueTypeNames.Float3Array, default=Vt.Vec3fArray([Gf.Vec3f(0)]))
+        _attr(anim, "rotations", Sdf.ValueTypeNames.QuatfArray, default=Vt.QuatfArray([Gf.Quatf(1)]))
+        _attr(anim, "scales", Sdf.ValueTypeNames.Half3Array, default=Vt.Vec3hArray([Gf.Vec3h(1)]))
+        _attr(anim, "blendShapes", Sdf.ValueTypeNames.TokenArray, uniform=True, default=Vt.TokenArray(take.curve_names))
+        weights = _attr(anim, "blendShapeWeights", Sdf.ValueTypeNames.FloatArray)
+        flag = _attr(anim, VALID_ATTR, Sdf.ValueTypeNames.Bool, custom=True)
+        flag.SetInfo("documentation", "False where Live Link Face lost tracking: no data at that time code")
+        angle_attrs = []
+        for aname in take.angle_names:
+            a = _attr(anim, f"{ANGLE_NAMESPACE}:{aname}", Sdf.ValueTypeNames.Float, custom=True)
+            a.SetInfo("documentation", f"Live Link Face {aname} in radians")
+            angle_attrs.append(a.path)
+        wpath, fpath = weights.path, flag.path
+        w32 = take.weights.astype(np.float32)
+        a64 = take.angles
+        for r, code in enumerate(codes.tolist()):
+            layer.SetTimeSample(fpath, code, bool(valid[r]))
+            if not valid[r]:
+                continue
+            layer.SetTimeSample(wpath, code, Vt.FloatArray.FromNumpy(w32[r]))
+            for j, apath in enumerate(angle_attrs):
+                layer.SetTimeSample(apath, code, float(a64[r, j]))
+    if n_invalid:
+        log.info("%s: %d rows without tracking written as gaps (retarget:valid = false)", take.source, n_invalid)
+    return layer
+
+
+def write_live_link_take(
+    take: LiveLinkTake,
+    out: str | Path,
+    *,
+    fps: float = 30.0,
+    start: float = 0.0,
+    name: str | None = None,
+    snap_tolerance: float = 0.0,
+) -> Path:
+    """Write ``take`` as a USD layer at ``out`` (.usda/.usdc/.usd), atomically. Returns the path written."""
+    layer = live_link_take_layer(take, fps=fps, start=start, name=name, snap_tolerance=snap_tolerance)
+    return save_layer_atomic(layer, out)
+
+
+def marker_capture_layer(
+    capture: MarkerCapture,
+    *,
+    start: float | None = None,
+    name: str | None = None,
+    rigid_names: tuple[str, ...] = (),
+    up_axis: str | None = None,
+) -> Sdf.Layer:
+    """An anonymous layer holding ``capture`` as one marker set (UsdGeom.Points with MocapMarkersAPI).
+
+    timeCodesPerSecond = the capture rate; time codes are the file's frame numbers, or start + frame index when
+    ``start`` is given.  metersPerUnit = the file's units (points are stored in those units), written through
+    :func:`usdretarget.usd.markers.write_markers`.
+    """
+    from usdretarget.usd.markers import MarkerSet, write_markers
+
+    unknown = [n for n in rigid_names if n not in capture.names]
+    if unknown:
+        raise InputError(f"{capture.source}: rigid marker(s) {', '.join(unknown)} not in the file's markers")
+    frames = capture.frames.astype(np.float64)
+    times = frames if start is None else float(start) + (frames - frames[0])
+    root_name = _prim_name(name or capture.source.name.split(".")[0])
+    layer = Sdf.Layer.CreateAnonymous(f"{root_name}.usda")
+    with Sdf.ChangeBlock():
+        layer.defaultPrim = root_name
+        layer.timeCodesPerSecond = float(capture.rate)
+        layer.framesPerSecond = float(capture.rate)
+        layer.startTimeCode = float(times[0])
+        layer.endTimeCode = float(times[-1])
+        if up_axis:
+            layer.SetInfo("upAxis", up_axis)
+        layer.SetInfo("metersPerUnit", float(capture.meters_per_unit))
+        layer.customLayerData = {
+            "capture": {
+                "sourceFile": capture.source.name,
+                "units": capture.units,
+                "captureRate": float(capture.rate),
+                "firstFrame": int(capture.frames[0]),
+                "frames": int(capture.n_frames),
+                "markers": len(capture.names),
+                "gaps": int((~capture.valid).sum()),
+            },
+            "usdretarget": {"generator": f"usdretarget {_version()} import-c3d"},
+        }
+        _spec(layer, f"/{root_name}", "Xform")
+    marker_set = MarkerSet(
+        names=tuple(capture.names),
+        points=capture.points_m(),
+        valid=np.asarray(capture.valid, bool),
+        times=times,
+        time_codes_per_second=float(capture.rate),
+        prim_path=f"/{root_name}/Markers",
+        rigid_names=tuple(rigid_names),
+    )
+    write_markers(layer, marker_set.prim_path, marker_set, meters_per_unit=float(capture.meters_per_unit))
+    return layer
+
+
+def write_marker_capture(capture: MarkerCapture, out: str | Path, **kwargs) -> Path:
+    """Write ``capture`` as a USD layer at ``out`` atomically (keywords as :func:`marker_capture_layer`)."""
+    return save_layer_atomic(marker_capture_layer(capture, **kwargs), out)
+
+
+__all__ = [
+    "ANGLE_NAMESPACE",
+    "VALID_ATTR",
+    "live_link_take_layer",
+    "marker_capture_layer",
+    "save_layer_atomic",
+    "take_time_codes",
+    "write_live_link_take",
+    "write_marker_capture",
+]
