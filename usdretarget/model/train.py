@@ -62,6 +62,8 @@ def cholesky_jitter(K: np.ndarray, *, max_tries: int = 6) -> tuple[np.ndarray, f
     """
     c, info = lapack.dpotrf(K, lower=1, clean=1, overwrite_a=0)
     if info == 0:
+        if not np.all(np.isfinite(np.diag(c))):  # potrf passes NaN through without complaint
+            raise np.linalg.LinAlgError("kernel matrix is not finite: Cholesky impossible")
         return c, 0.0
     base = 1e-10 * float(np.mean(np.diag(K))) if np.all(np.isfinite(K)) else np.nan
     if not np.isfinite(base) or base <= 0:
