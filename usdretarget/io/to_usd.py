@@ -223,8 +223,8 @@ def marker_capture_layer(
         layer.startTimeCode = float(times[0])
         layer.endTimeCode = float(times[-1])
         if up_axis:
-            layer.SetInfo("upAxis", up_axis)
-        layer.SetInfo("metersPerUnit", float(capture.meters_per_unit))
+            layer.pseudoRoot.SetInfo("upAxis", up_axis)
+        layer.pseudoRoot.SetInfo("metersPerUnit", float(capture.meters_per_unit))
         layer.customLayerData = {
             "capture": {
                 "sourceFile": capture.source.name,
@@ -246,6 +246,8 @@ def marker_capture_layer(
         time_codes_per_second=float(capture.rate),
         prim_path=f"/{root_name}/Markers",
         rigid_names=tuple(rigid_names),
+        capture_rate=float(capture.rate),
+        source=str(capture.source),
     )
     write_markers(layer, marker_set.prim_path, marker_set, meters_per_unit=float(capture.meters_per_unit))
     return layer
