@@ -1,0 +1,407 @@
+"""Motion-capture marker sets: ``UsdGeom.Points`` (+ ``MocapMarkersAPI``) <-> numpy.
+
+One marker set is one Points prim: ``points`` time-sampled in a fixed marker order, names in
+``mocap:markerNames``, per-frame validity in the time-sampled ``bool[]`` primvar ``primvars:mocap:valid``
+(absent means every point is valid). A point cache whose point count varies carries ``ids`` (int64[]) per
+frame, each the index into ``mocap:markerNames`` of the point (or, without names, an arbitrary marker id).
+
+Reads go through the composed stage (layer offsets and scales, references and value clips are honoured)
+and return stage time codes; points are converted to METERS with the metersPerUnit of the layer that
+defines the ``points`` opinion (or an explicit ``scale``). Writes use the Sdf API in one ``Sdf.ChangeBlock``
+and never write NaN.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field, replace
+from typing import Sequence
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+
+from usdretarget.errors import InputError
+from usdretarget.usd.rigs import filter_names
+
+__all__ = ["MarkerSet", "read_markers", "write_markers", "defining_meters_per_unit", "VALID_PRIMVAR"]
+
+_log = logging.getLogger("usdretarget.usd.markers")
+
+VALID_PRIMVAR = "primvars:mocap:valid"
+NAMES_ATTR = "mocap:markerNames"
+RATE_ATTR = "mocap:captureRate"
+RIGID_ATTR = "mocap:rigidMarkers"
+
+
+@dataclass
+class MarkerSet:
+    """Markers over time.
+
+    names (M,); points (T, M, 3) float64 in meters, invalid entries 0; valid (T, M) bool; times (T,) stage
+    time codes; time_codes_per_second of the stage; prim_path of the Points prim; rigid_names (markers moving
+    with the skull); capture_rate in frames per second (0 unknown); source: the file it was read from.
+    """
+
+    names: tuple[str, ...]
+    points: np.ndarray
+    valid: np.ndarray
+    times: np.ndarray
+    time_codes_per_second: float = 24.0
+    prim_path: str = ""
+    rigid_names: tuple[str, ...] = ()
+    capture_rate: float = 0.0
+    source: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        self.names = tuple(str(n) for n in self.names)
+        self.rigid_names = tuple(str(n) for n in self.rigid_names)
+        self.points = np.asarray(self.points, dtype=np.float64)
+        self.valid = np.asarray(self.valid, dtype=bool)
+        self.times = np.asarray(self.times, dtype=np.float64).reshape(-1)
+        t, m = self.times.size, len(self.names)
+        if self.points.shape != (t, m, 3) or self.valid.shape != (t, m):
+            raise InputError(
+                f"MarkerSet {self.prim_path}: points {self.points.shape} / valid {self.valid.shape} do not match "
+                f"{t} times x {m} markers"
+            )
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.times.size)
+
+    @property
+    def n_markers(self) -> int:
+        return len(self.names)
+
+    @property
+    def seconds(self) -> np.ndarray:
+        """Times in seconds (stage time codes / timeCodesPerSecond)."""
+        return self.times / float(self.time_codes_per_second)
+
+    def flatten(self) -> tuple[np.ndarray, np.ndarray]:
+        """(X (T, 3M), observed (T, 3M) bool) with X[t, 3m + c]; unobserved entries of X are NaN."""
+        obs = np.repeat(self.valid, 3, axis=1)
+        x = self.points.reshape(self.n_frames, -1).copy()
+        x[~obs] = np.nan
+        return x, obs
+
+    def select(self, names: Sequence[str]) -> "MarkerSet":
+        """The markers ``names`` in that order (InputError naming unknown ones)."""
+        index = {n: i for i, n in enumerate(self.names)}
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise InputError(f"{self.source or 'marker set'}: {self.prim_path} has no markers {missing}")
+        cols = [index[n] for n in names]
+        return replace(
+            self,
+            names=tuple(names),
+            points=self.points[:, cols],
+            valid=self.valid[:, cols],
+            rigid_names=tuple(n for n in self.rigid_names if n in names),
+        )
+
+    def frames(self, rows) -> "MarkerSet":
+        """The frames ``rows`` (index array or boolean mask)."""
+        return replace(self, points=self.points[rows], valid=self.valid[rows], times=self.times[rows])
+
+
+# --------------------------------------------------------------------------------------------------- units
+def _layer_mpu(layer: Sdf.Layer) -> float | None:
+    root = layer.pseudoRoot
+    if root.HasInfo(UsdGeom.Tokens.metersPerUnit):
+        return float(root.GetInfo(UsdGeom.Tokens.metersPerUnit))
+    return None
+
+
+def defining_meters_per_unit(attr: Usd.Attribute, time: Usd.TimeCode = Usd.TimeCode.EarliestTime()) -> tuple[float, str]:
+    """(metersPerUnit, layer identifier) of the layer holding the strongest value opinion of ``attr``.
+
+    Falls back to the layers of the prim's stack, then to the stage (root layer) value, when the defining
+    layer authors no metersPerUnit.
+    """
+    for spec in attr.GetPropertyStack(time):
+        if spec.HasDefaultValue() or spec.layer.GetNumTimeSamplesForPath(spec.path) > 0:
+            mpu = _layer_mpu(spec.layer)
+            if mpu is not None:
+                return mpu, spec.layer.identifier
+            break
+    for spec in attr.GetPrim().GetPrimStack():
+        mpu = _layer_mpu(spec.layer)
+        if mpu is not None:
+            return mpu, spec.layer.identifier
+    stage = attr.GetStage()
+    return float(UsdGeom.GetStageMetersPerUnit(stage)), stage.GetRootLayer().identifier
+
+
+# -------------------------------------------------------------------------------------------------- reading
+def _where(stage: Usd.Stage) -> str:
+    return stage.GetRootLayer().identifier
+
+
+def _token_list(where, prim, name) -> tuple[str, ...] | None:
+    attr = prim.GetAttribute(name)
+    if not attr or not attr.HasAuthoredValue():
+        return None
+    value = attr.Get()
+    if attr.GetTypeName() not in (Sdf.ValueTypeNames.TokenArray, Sdf.ValueTypeNames.StringArray):
+        raise InputError(f"{where}: {attr.GetPath()} is {attr.GetTypeName()}, expected token[]")
+    return tuple(str(v) for v in value)
+
+
+def _world_matrices(stage, prim, times) -> np.ndarray:
+    """(T, 4, 4) local-to-world matrices (row-vector convention, p' = [p, 1] @ M)."""
+    xf = UsdGeom.Xformable(prim)
+    varying = False
+    p = prim
+    while p and not p.IsPseudoRoot():
+        x = UsdGeom.Xformable(p)
+        if x and x.TransformMightBeTimeVarying():
+            varying = True
+            break
+        p = p.GetParent()
+    if not varying:
+        m = np.array(xf.ComputeLocalToWorldTransform(Usd.TimeCode(float(times[0]) if len(times) else 0.0)))
+        return np.broadcast_to(m, (len(times), 4, 4))
+    cache = UsdGeom.XformCache()
+    out = np.empty((len(times), 4, 4))
+    for i, t in enumerate(times):
+        cache.SetTime(Usd.TimeCode(float(t)))
+        out[i] = np.array(cache.GetLocalToWorldTransform(prim))
+    return out
+
+
+def _apply(points: np.ndarray, mats: np.ndarray) -> np.ndarray:
+    """points (T, M, 3) through matrices (T, 4, 4), row-vector convention."""
+    return np.einsum("tmi,tij->tmj", points, mats[:, :3, :3]) + mats[:, None, 3, :3]
+
+
+def read_markers(
+    stage: Usd.Stage,
+    prim_path,
+    *,
+    relative_to=None,
+    scale: float | None = None,
+    times=None,
+    include=None,
+    exclude=None,
+    world: bool = True,
+) -> MarkerSet:
+    """Read the marker set at ``prim_path`` through the composed stage.
+
+    relative_to: path of a prim (the head); points are expressed in its local frame at every frame.
+    Otherwise points are in world space (``world=False``: the Points prim's local space).
+    scale: meters per unit of the points values; default: the defining layer's metersPerUnit.
+    times: stage time codes to evaluate (default: the time samples of ``points``).
+    include/exclude: fnmatch globs on marker names.
+    Errors (InputError naming file, prim, attribute and frame): missing prim or points, wrong types, no time
+    samples, point count changing without ``ids``, NaN/inf in valid points, validity of the wrong size.
+    """
+    where = _where(stage)
+    prim = stage.GetPrimAtPath(Sdf.Path(str(prim_path)))
+    if not prim:
+        raise InputError(f"{where}: marker prim {prim_path} not found")
+    if not prim.IsA(UsdGeom.PointBased):
+        raise InputError(f"{where}: marker prim {prim_path} is a {prim.GetTypeName() or 'typeless prim'}, expected Points")
+    attr = prim.GetAttribute(UsdGeom.Tokens.points)
+    if not attr or not attr.HasAuthoredValue():
+        raise InputError(f"{where}: {prim_path}.points is missing")
+    if attr.GetTypeName().cppTypeName not in ("VtArray<GfVec3f>", "VtArray<GfVec3d>", "VtArray<GfVec3h>"):
+        raise InputError(f"{where}: {prim_path}.points is {attr.GetTypeName()}, expected point3f[]")
+    sample_times = np.asarray(attr.GetTimeSamples(), dtype=np.float64)
+    if times is None:
+        if sample_times.size == 0:
+            raise InputError(f"{where}: {prim_path}.points has no time samples (a marker set is animated)")
+        t = sample_times
+    else:
+        t = np.asarray(times, dtype=np.float64).reshape(-1)
+        if t.size == 0:
+            raise InputError(f"read_markers: no times given for {prim_path}")
+
+    names = _token_list(where, prim, NAMES_ATTR)
+    rigid = _token_list(where, prim, RIGID_ATTR) or ()
+    ids_attr = prim.GetAttribute(UsdGeom.Tokens.ids)
+    use_ids = bool(ids_attr) and ids_attr.HasAuthoredValue()
+    valid_attr = prim.GetAttribute(VALID_PRIMVAR)
+    if valid_attr and valid_attr.HasAuthoredValue() and valid_attr.GetTypeName() != Sdf.ValueTypeNames.BoolArray:
+        raise InputError(f"{where}: {valid_attr.GetPath()} is {valid_attr.GetTypeName()}, expected bool[]")
+    qp = Usd.AttributeQuery(attr)
+    qv = Usd.AttributeQuery(valid_attr) if valid_attr and valid_attr.HasAuthoredValue() else None
+    qi = Usd.AttributeQuery(ids_attr) if use_ids else None
+
+    raw_points, raw_valid, raw_ids = [], [], []
+    for tc in t:
+        code = Usd.TimeCode(float(tc))
+        value = qp.Get(code)
+        pts = np.asarray(value, dtype=np.float64).reshape(-1, 3) if value is not None else np.zeros((0, 3))
+        raw_points.append(pts)
+        if qv is not None:
+            v = qv.Get(code)
+            v = np.ones(len(pts), bool) if v is None else np.asarray(v, dtype=bool)
+            if v.size != len(pts):
+                raise InputError(
+                    f"{where}: {valid_attr.GetPath()} has {v.size} entries at time {tc:g} for {len(pts)} points"
+                )
+            raw_valid.append(v)
+        else:
+            raw_valid.append(np.ones(len(pts), bool))
+        if qi is not None:
+            ids = qi.Get(code)
+            ids = np.zeros(0, np.int64) if ids is None else np.asarray(ids, dtype=np.int64)
+            if ids.size != len(pts):
+                raise InputError(f"{where}: {prim_path}.ids has {ids.size} entries at time {tc:g} for {len(pts)} points")
+            raw_ids.append(ids)
+
+    if use_ids:
+        all_ids = np.unique(np.concatenate(raw_ids)) if raw_ids else np.zeros(0, np.int64)
+        if names is None:
+            names = tuple(f"id{i}" for i in all_ids)
+            slot = {int(i): k for k, i in enumerate(all_ids)}
+        else:
+            bad = all_ids[(all_ids < 0) | (all_ids >= len(names))]
+            if bad.size:
+                raise InputError(
+                    f"{where}: {prim_path}.ids holds {bad[:5].tolist()} outside mocap:markerNames ({len(names)} names)"
+                )
+            slot = {i: i for i in range(len(names))}
+        m = len(names)
+        points = np.zeros((t.size, m, 3))
+        valid = np.zeros((t.size, m), bool)
+        for i, (pts, v, ids) in enumerate(zip(raw_points, raw_valid, raw_ids)):
+            cols = np.array([slot[int(k)] for k in ids], dtype=np.int64)
+            if np.unique(cols).size != cols.size:
+                raise InputError(f"{where}: {prim_path}.ids repeats an id at time {t[i]:g}")
+            points[i, cols] = pts
+            valid[i, cols] = v
+    else:
+        counts = {len(p) for p in raw_points}
+        if len(counts) != 1:
+            first = next(i for i, p in enumerate(raw_points) if len(p) != len(raw_points[0]))
+            raise InputError(
+                f"{where}: {prim_path}.points has {len(raw_points[0])} points at time {t[0]:g} but "
+                f"{len(raw_points[first])} at time {t[first]:g}, and no ids to map them onto markers"
+            )
+        m = counts.pop()
+        if names is None:
+            _log.warning("%s: %s has no %s; naming markers m0..m%d", where, prim_path, NAMES_ATTR, m - 1)
+            names = tuple(f"m{i}" for i in range(m))
+        elif len(names) != m:
+            raise InputError(f"{where}: {prim_path} has {m} points but {len(names)} mocap:markerNames")
+        points = np.stack(raw_points) if raw_points else np.zeros((0, m, 3))
+        valid = np.stack(raw_valid) if raw_valid else np.zeros((0, m), bool)
+
+    finite = np.isfinite(points).all(axis=2)
+    bad = valid & ~finite
+    if bad.any():
+        f, k = np.argwhere(bad)[0]
+        raise InputError(
+            f"{where}: {prim_path}.points holds NaN/inf for marker {names[k]} at time {t[f]:g} "
+            f"(mark it invalid in {VALID_PRIMVAR} instead)"
+        )
+    valid &= finite
+    points[~valid] = 0.0
+
+    if world or relative_to is not None:
+        mats = _world_matrices(stage, prim, t)
+        if relative_to is not None:
+            head = stage.GetPrimAtPath(Sdf.Path(str(relative_to)))
+            if not head or not head.IsA(UsdGeom.Xformable):
+                raise InputError(f"{where}: head prim {relative_to} not found or not transformable")
+            inv = np.linalg.inv(_world_matrices(stage, head, t))
+            mats = np.einsum("tij,tjk->tik", mats, inv)
+        if not np.allclose(mats, np.eye(4)):
+            points = _apply(points, mats)
+            points[~valid] = 0.0
+
+    if scale is None:
+        mpu, layer_id = defining_meters_per_unit(attr)
+        _log.debug("%s: %s.points in units of %g m (from %s)", where, prim_path, mpu, layer_id)
+    else:
+        mpu = float(scale)
+        if not np.isfinite(mpu) or mpu <= 0:
+            raise InputError(f"read_markers: scale must be a positive number of meters per unit, got {scale!r}")
+    points *= mpu
+
+    rate_attr = prim.GetAttribute(RATE_ATTR)
+    rate = float(rate_attr.Get()) if rate_attr and rate_attr.HasAuthoredValue() else 0.0
+    ms = MarkerSet(
+        names=names,
+        points=points,
+        valid=valid,
+        times=t,
+        time_codes_per_second=float(stage.GetTimeCodesPerSecond()),
+        prim_path=str(prim.GetPath()),
+        rigid_names=tuple(n for n in rigid if n in names),
+        capture_rate=rate,
+        source=where,
+    )
+    unknown_rigid = [n for n in rigid if n not in names]
+    if unknown_rigid:
+        raise InputError(f"{where}: {prim_path}.{RIGID_ATTR} names unknown markers {unknown_rigid}")
+    if include is not None or exclude is not None:
+        keep = filter_names(ms.names, include, exclude)
+        ms = ms.select([ms.names[k] for k in keep])
+    return ms
+
+
+# -------------------------------------------------------------------------------------------------- writing
+def _fill_invalid(points: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Invalid entries take the marker's last valid value (0 before its first valid frame)."""
+    t, m = valid.shape
+    idx = np.where(valid, np.arange(t)[:, None], -1)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    out = points[np.clip(idx, 0, None), np.arange(m)[None, :]]
+    out[idx < 0] = 0.0
+    return out
+
+
+def write_markers(layer: Sdf.Layer, prim_path, marker_set: MarkerSet, *, meters_per_unit: float) -> None:
+    """Author ``marker_set`` as a Points prim with MocapMarkersAPI in ``layer`` (Sdf API, one ChangeBlock).
+
+    Points are written in units of ``meters_per_unit`` (InputError if the layer authors a different
+    metersPerUnit). Invalid points are written as the marker's last valid value (or 0) with valid False;
+    no NaN is written. Times are written as given (the layer must be composed without a layer offset).
+    """
+    mpu = float(meters_per_unit)
+    if not np.isfinite(mpu) or mpu <= 0:
+        raise InputError(f"write_markers: meters_per_unit must be positive, got {meters_per_unit!r}")
+    authored = _layer_mpu(layer)
+    if authored is not None and not np.isclose(authored, mpu):
+        raise InputError(
+            f"{layer.identifier}: layer metersPerUnit is {authored:g}, write_markers was asked for {mpu:g}"
+        )
+    ms = marker_set
+    finite = np.isfinite(ms.points).all(axis=2)
+    bad = ms.valid & ~finite
+    if bad.any():
+        f, k = np.argwhere(bad)[0]
+        raise InputError(f"write_markers: marker {ms.names[k]} is NaN/inf at time {ms.times[f]:g} but valid")
+    valid = ms.valid & finite
+    pts = np.where(valid[..., None], ms.points, 0.0)
+    pts = (_fill_invalid(pts, valid) / mpu).astype(np.float32)
+    path = Sdf.Path(str(prim_path))
+    with Sdf.ChangeBlock():
+        spec = Sdf.CreatePrimInLayer(layer, path)
+        spec.specifier = Sdf.SpecifierDef
+        spec.typeName = "Points"
+        spec.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=["MocapMarkersAPI"]))
+        for name, type_name, value in (
+            (NAMES_ATTR, Sdf.ValueTypeNames.TokenArray, Vt.TokenArray(list(ms.names))),
+            (RIGID_ATTR, Sdf.ValueTypeNames.TokenArray, Vt.TokenArray(list(ms.rigid_names))),
+            (RATE_ATTR, Sdf.ValueTypeNames.Double, float(ms.capture_rate)),
+        ):
+            a = spec.attributes.get(name) or Sdf.AttributeSpec(spec, name, type_name, Sdf.VariabilityUniform)
+            a.default = value
+        p_attr = spec.attributes.get("points") or Sdf.AttributeSpec(spec, "points", Sdf.ValueTypeNames.Point3fArray)
+        v_attr = spec.attributes.get(VALID_PRIMVAR) or Sdf.AttributeSpec(spec, VALID_PRIMVAR, Sdf.ValueTypeNames.BoolArray)
+        v_attr.SetInfo(UsdGeom.Tokens.interpolation, UsdGeom.Tokens.vertex)
+        e_attr = spec.attributes.get("extent") or Sdf.AttributeSpec(spec, "extent", Sdf.ValueTypeNames.Float3Array)
+        for attr_spec in (p_attr, v_attr, e_attr):
+            for old in layer.ListTimeSamplesForPath(attr_spec.path):
+                layer.EraseTimeSample(attr_spec.path, old)
+        for i, tc in enumerate(ms.times):
+            tc = float(tc)
+            layer.SetTimeSample(p_attr.path, tc, Vt.Vec3fArray.FromNumpy(pts[i]))
+            layer.SetTimeSample(v_attr.path, tc, Vt.BoolArray(valid[i].tolist()))
+            frame = pts[i][valid[i]] if valid[i].any() else pts[i]
+            lo, hi = (frame.min(axis=0), frame.max(axis=0)) if frame.size else (np.zeros(3), np.zeros(3))
+            layer.SetTimeSample(e_attr.path, tc, Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
