@@ -170,6 +170,11 @@ def _world_matrices(stage, prim, times) -> np.ndarray:
     return out
 
 
+def _as_points(value, empty: np.ndarray) -> np.ndarray:
+    """A Vt vec3 array as an (n, 3) numpy array (no copy for float arrays)."""
+    return empty if value is None else np.asarray(value).reshape(-1, 3)
+
+
 def _apply(points: np.ndarray, mats: np.ndarray) -> np.ndarray:
     """points (T, M, 3) through matrices (T, 4, 4), row-vector convention."""
     return np.einsum("tmi,tij->tmj", points, mats[:, :3, :3]) + mats[:, None, 3, :3]
@@ -228,27 +233,31 @@ def read_markers(
     qv = Usd.AttributeQuery(valid_attr) if valid_attr and valid_attr.HasAuthoredValue() else None
     qi = Usd.AttributeQuery(ids_attr) if use_ids else None
 
-    raw_points, raw_valid, raw_ids = [], [], []
-    for tc in t:
-        code = Usd.TimeCode(float(tc))
-        value = qp.Get(code)
-        pts = np.asarray(value, dtype=np.float64).reshape(-1, 3) if value is not None else np.zeros((0, 3))
-        raw_points.append(pts)
-        if qv is not None:
-            v = qv.Get(code)
-            v = np.ones(len(pts), bool) if v is None else np.asarray(v, dtype=bool)
-            if v.size != len(pts):
+    codes = [Usd.TimeCode(float(tc)) for tc in t]
+    empty = np.zeros((0, 3), np.float32)
+    raw_points = [_as_points(qp.Get(c), empty) for c in codes]
+    counts = np.array([len(p) for p in raw_points])
+    raw_valid = []
+    if qv is not None:
+        for i, c in enumerate(codes):
+            v = qv.Get(c)
+            v = np.ones(counts[i], bool) if v is None else np.asarray(v, dtype=bool)
+            if v.size != counts[i]:
                 raise InputError(
-                    f"{where}: {valid_attr.GetPath()} has {v.size} entries at time {tc:g} for {len(pts)} points"
+                    f"{where}: {valid_attr.GetPath()} has {v.size} entries at time {t[i]:g} for {counts[i]} points"
                 )
             raw_valid.append(v)
-        else:
-            raw_valid.append(np.ones(len(pts), bool))
-        if qi is not None:
-            ids = qi.Get(code)
+    else:
+        raw_valid = [np.ones(n, bool) for n in counts]
+    raw_ids = []
+    if qi is not None:
+        for i, c in enumerate(codes):
+            ids = qi.Get(c)
             ids = np.zeros(0, np.int64) if ids is None else np.asarray(ids, dtype=np.int64)
-            if ids.size != len(pts):
-                raise InputError(f"{where}: {prim_path}.ids has {ids.size} entries at time {tc:g} for {len(pts)} points")
+            if ids.size != counts[i]:
+                raise InputError(
+                    f"{where}: {prim_path}.ids has {ids.size} entries at time {t[i]:g} for {counts[i]} points"
+                )
             raw_ids.append(ids)
 
     if use_ids:
@@ -273,21 +282,20 @@ def read_markers(
             points[i, cols] = pts
             valid[i, cols] = v
     else:
-        counts = {len(p) for p in raw_points}
-        if len(counts) != 1:
-            first = next(i for i, p in enumerate(raw_points) if len(p) != len(raw_points[0]))
+        if np.any(counts != counts[0]):
+            first = int(np.argmax(counts != counts[0]))
             raise InputError(
                 f"{where}: {prim_path}.points has {len(raw_points[0])} points at time {t[0]:g} but "
                 f"{len(raw_points[first])} at time {t[first]:g}, and no ids to map them onto markers"
             )
-        m = counts.pop()
+        m = int(counts[0])
         if names is None:
             _log.warning("%s: %s has no %s; naming markers m0..m%d", where, prim_path, NAMES_ATTR, m - 1)
             names = tuple(f"m{i}" for i in range(m))
         elif len(names) != m:
             raise InputError(f"{where}: {prim_path} has {m} points but {len(names)} mocap:markerNames")
-        points = np.stack(raw_points) if raw_points else np.zeros((0, m, 3))
-        valid = np.stack(raw_valid) if raw_valid else np.zeros((0, m), bool)
+        points = np.stack(raw_points).astype(np.float64)
+        valid = np.stack(raw_valid)
 
     finite = np.isfinite(points).all(axis=2)
     bad = valid & ~finite
