@@ -55,7 +55,7 @@ _LOG_THETA_MAX = np.log([1e6, 1e6, np.inf])
 
 # ------------------------------------------------------------------------------------------------ exact GP NLL
 def cholesky_jitter(K: np.ndarray, *, max_tries: int = 6) -> tuple[np.ndarray, float]:
-    """Lower Cholesky factor of the SPD matrix K (n, n), with jitter retries.
+    """Lower Cholesky factor of the SPD matrix K (n, n) (upper triangle zero), with jitter retries.
 
     Tries K, then K + j·I with j = 1e-10·mean(diag K) growing ×100 per retry.  Returns (L, jitter used).
     Raises ``np.linalg.LinAlgError`` when every retry fails.  K is not modified.
@@ -80,13 +80,14 @@ def cholesky_jitter(K: np.ndarray, *, max_tries: int = 6) -> tuple[np.ndarray, f
     raise np.linalg.LinAlgError(f"kernel matrix not positive definite even with jitter {jitter / 100:.3g}")
 
 
-def _inverse_from_cholesky(c: np.ndarray) -> np.ndarray:
-    """K⁻¹ (symmetric, full) from the lower Cholesky factor c of K (LAPACK potri)."""
-    Kinv, info = lapack.dpotri(c, lower=1)
+def _inverse_from_cholesky(c: np.ndarray, *, overwrite: bool = False) -> np.ndarray:
+    """K⁻¹ (symmetric, full) from the lower Cholesky factor c of K (LAPACK potri); c's upper triangle must be 0."""
+    Kinv, info = lapack.dpotri(c, lower=1, overwrite_c=int(overwrite))
     if info != 0:  # pragma: no cover - potri only fails on a singular factor, which potrf excludes
         raise np.linalg.LinAlgError(f"dpotri failed (info={info})")
-    Kinv = np.tril(Kinv)
-    Kinv += np.tril(Kinv, -1).T
+    diag = Kinv.diagonal().copy()
+    Kinv += Kinv.T  # the upper triangle is zero: lower + its transpose, diagonal counted twice
+    Kinv[np.diag_indices_from(Kinv)] = diag
     return Kinv
 
 
@@ -122,14 +123,23 @@ class GPData:
 def _nll_core(Z: np.ndarray, theta: np.ndarray, data: GPData, want_grad: bool = True):
     """(nll, dZ (N, dz), dlogθ (3,)) of one GP; see the module docstring for the formulas."""
     t1, t2, t3 = theta
-    R2 = sq_dists(Z)
-    Kf = np.exp(-0.5 * t2 * R2)
+    N = Z.shape[0]
+    diag = np.diag_indices(N)
+    sq = np.einsum("ij,ij->i", Z, Z)
+    R2 = Z @ Z.T
+    R2 *= -2.0
+    R2 += sq[:, None]
+    R2 += sq[None, :]
+    np.maximum(R2, 0.0, out=R2)
+    R2[diag] = 0.0
+    Kf = np.multiply(R2, -0.5 * t2)
+    np.exp(Kf, out=Kf)
     Kf *= t1
     K = Kf.copy()
-    K[np.diag_indices_from(K)] += 1.0 / t3
+    K[diag] += 1.0 / t3
     c, _ = cholesky_jitter(K)
-    logdet = 2.0 * float(np.sum(np.log(np.diag(c))))
-    Kinv = _inverse_from_cholesky(c)
+    logdet = 2.0 * float(np.sum(np.log(c[diag])))
+    Kinv = _inverse_from_cholesky(c, overwrite=True)
     d = data.d
     if data.S is not None:
         KiS = Kinv @ data.S
@@ -137,7 +147,7 @@ def _nll_core(Z: np.ndarray, theta: np.ndarray, data: GPData, want_grad: bool = 
         aaT = KiS @ Kinv if want_grad else None
     else:
         alpha = Kinv @ data.D
-        quad = float(np.sum(alpha * data.D))
+        quad = float(np.vdot(alpha, data.D))
         aaT = alpha @ alpha.T if want_grad else None
     nll = 0.5 * d * logdet + 0.5 * quad
     if not want_grad:
@@ -147,11 +157,13 @@ def _nll_core(Z: np.ndarray, theta: np.ndarray, data: GPData, want_grad: bool = 
     aaT *= 0.5
     G -= aaT  # G = ½(d K⁻¹ − ααᵀ)
     trG = float(np.trace(G))
-    P = G * Kf
+    P = G
+    P *= Kf  # P = G∘K_f
     rowsum = P.sum(axis=1)
-    dZ = (P @ Z) - rowsum[:, None] * Z
+    dZ = P @ Z
+    dZ -= rowsum[:, None] * Z
     dZ *= 2.0 * t2
-    dlog = np.array([float(rowsum.sum()), -0.5 * t2 * float(np.sum(P * R2)), -trG / t3])
+    dlog = np.array([float(rowsum.sum()), -0.5 * t2 * float(np.vdot(P, R2)), -trG / t3])
     return nll, dZ, dlog
 
 
@@ -332,7 +344,7 @@ def train(
         if not np.isfinite(E0):
             raise ValueError("Z0 / theta_init give a non-finite training energy (kernel matrix not positive definite)")
         res = minimize(f, p0, jac=True, method="L-BFGS-B", bounds=bounds, callback=_cb,
-                       options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol, "maxcor": 20})
+                       options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol, "maxcor": 10})
         Z, tx, ty = f.unpack(res.x)
         E, _, _, _, (ex, ey, ep) = f.parts(Z, tx, ty)
     seconds = time.perf_counter() - t_start
