@@ -1,0 +1,1 @@
+"""Generators of the sample shots shipped in :mod:`usdretarget.sample_stages` (run ``python -m usdretarget.samples``)."""

@@ -1,0 +1,5 @@
+import sys
+
+from usdretarget.samples.shot import main
+
+sys.exit(main())
