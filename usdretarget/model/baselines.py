@@ -1,0 +1,177 @@
+"""Baselines behind the same ``fit(X_l, Y_l)`` / ``predict(X)`` interface as :class:`Retargeter`.
+
+RidgeBaseline     linear ridge regression, penalty by efficient leave-one-out (scikit-learn ``RidgeCV``).
+GPRBaseline       scikit-learn ``GaussianProcessRegressor``: constant × ARD RBF + white noise, optimiser restarts.
+SVRBaseline       RBF support-vector regression, one per target column, (C, ε, γ) grid-searched by K-fold CV.
+SupervisedSGPLVM  the shared GPLVM on the labelled pairs only: no unlabelled data, no LLE prior (train(prior=None)
+                  from a PCA start); maps like the Retargeter.
+X (T, dx) and Y (T, dy) in scene units, rows are frames/poses; the scikit-learn baselines standardise each input
+column (and the SVR each target column) internally and need complete X.  scikit-learn is an optional dependency
+(extras ``bench`` / ``test``), imported only when a baseline is fitted.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from ._validation import check_matrix, check_positive_int, check_same_rows
+from .normalize import normalize
+from .retargeter import Retargeter, child_seeds
+from .train import pca_init, train
+
+__all__ = ["RidgeBaseline", "GPRBaseline", "SVRBaseline", "SupervisedSGPLVM"]
+
+log = logging.getLogger("usdretarget.model.baselines")
+
+
+def _sklearn():
+    try:
+        import sklearn  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            "the scikit-learn baselines need scikit-learn: pip install 'usdretarget[bench]'"
+        ) from exc
+
+
+def _xy(X_l, Y_l):
+    X_l = check_matrix(X_l, "X_l")
+    Y_l = check_matrix(Y_l, "Y_l")
+    check_same_rows(X_l, Y_l, "X_l", "Y_l")
+    return X_l, Y_l
+
+
+class _SklearnBaseline:
+    def _check_X(self, X):
+        if not hasattr(self, "estimator_"):
+            raise ValueError(f"this {type(self).__name__} is not fitted yet: call fit() first")
+        return check_matrix(X, "X", n_cols=self.n_features_in_)
+
+    def predict(self, X) -> np.ndarray:
+        """Y (T, dy) for complete frames X (T, dx)."""
+        X = self._check_X(X)
+        Y = self.estimator_.predict(self.x_scaler_.transform(X))
+        Y = np.asarray(Y, dtype=np.float64).reshape(X.shape[0], -1)
+        return self._unscale_y(Y)
+
+    def _unscale_y(self, Y):
+        return Y
+
+    def _fit_scaler(self, X):
+        from sklearn.preprocessing import StandardScaler
+
+        self.x_scaler_ = StandardScaler().fit(X)
+        self.n_features_in_ = X.shape[1]
+        return self.x_scaler_.transform(X)
+
+
+class RidgeBaseline(_SklearnBaseline):
+    """Ridge regression on standardised inputs; alpha chosen from ``alphas`` by leave-one-out (RidgeCV)."""
+
+    def __init__(self, alphas=tuple(np.logspace(-4, 4, 17))):
+        self.alphas = alphas
+
+    def fit(self, X_l, Y_l):
+        _sklearn()
+        from sklearn.linear_model import RidgeCV
+
+        X_l, Y_l = _xy(X_l, Y_l)
+        Xs = self._fit_scaler(X_l)
+        self.estimator_ = RidgeCV(alphas=np.asarray(self.alphas, dtype=np.float64)).fit(Xs, Y_l)
+        self.alpha_ = float(self.estimator_.alpha_)
+        return self
+
+
+class GPRBaseline(_SklearnBaseline):
+    """Gaussian-process regression: ConstantKernel × RBF (one length scale per input column when ``ard``) +
+    WhiteKernel, targets normalised, hyper-parameters by maximum likelihood with ``n_restarts`` restarts."""
+
+    def __init__(self, ard: bool = True, n_restarts: int = 2, random_state=0):
+        self.ard = ard
+        self.n_restarts = n_restarts
+        self.random_state = random_state
+
+    def fit(self, X_l, Y_l):
+        _sklearn()
+        from sklearn.gaussian_process import GaussianProcessRegressor
+        from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+        X_l, Y_l = _xy(X_l, Y_l)
+        Xs = self._fit_scaler(X_l)
+        dx = X_l.shape[1]
+        ls = np.full(dx, np.sqrt(dx)) if self.ard else float(np.sqrt(dx))
+        kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(length_scale=ls, length_scale_bounds=(1e-2, 1e5)) + WhiteKernel(
+            1e-2, (1e-8, 1e1)
+        )
+        self.estimator_ = GaussianProcessRegressor(
+            kernel=kernel, normalize_y=True, n_restarts_optimizer=int(self.n_restarts), random_state=self.random_state
+        ).fit(Xs, Y_l)
+        self.kernel_ = self.estimator_.kernel_
+        return self
+
+
+class SVRBaseline(_SklearnBaseline):
+    """RBF ε-SVR per target column (MultiOutputRegressor) with (C, ε, γ) chosen by ``cv``-fold grid search on
+    standardised inputs and targets."""
+
+    def __init__(self, C=(0.1, 1.0, 10.0, 100.0), epsilon=(0.01, 0.1), gamma=("scale", 0.1, 1.0), cv: int = 3):
+        self.C = C
+        self.epsilon = epsilon
+        self.gamma = gamma
+        self.cv = cv
+
+    def fit(self, X_l, Y_l):
+        _sklearn()
+        from sklearn.model_selection import GridSearchCV
+        from sklearn.multioutput import MultiOutputRegressor
+        from sklearn.svm import SVR
+
+        X_l, Y_l = _xy(X_l, Y_l)
+        cv = check_positive_int(self.cv, "cv", minimum=2)
+        if X_l.shape[0] < cv:
+            raise ValueError(f"X_l has {X_l.shape[0]} row(s); cv={cv} needs at least {cv}")
+        Xs = self._fit_scaler(X_l)
+        self.y_mean_ = Y_l.mean(axis=0)
+        sd = Y_l.std(axis=0)
+        self.y_scale_ = np.where(sd > 1e-12, sd, 1.0)
+        grid = {"C": list(self.C), "epsilon": list(self.epsilon), "gamma": list(self.gamma)}
+        search = GridSearchCV(SVR(kernel="rbf"), grid, cv=cv, scoring="neg_mean_squared_error")
+        self.estimator_ = MultiOutputRegressor(search).fit(Xs, (Y_l - self.y_mean_) / self.y_scale_)
+        return self
+
+    def _unscale_y(self, Y):
+        return Y * self.y_scale_ + self.y_mean_
+
+
+class SupervisedSGPLVM(Retargeter):
+    """The supervised shared GPLVM (the paper's baseline): the labelled pairs only, latent prior ‖Z‖²/2 (no LLE
+    prior), PCA start (``pca_init``), then ``train(prior=None)``.  Same constructor, mapping and persistence as
+    :class:`Retargeter`; unlabelled data passed to ``fit`` is ignored (logged)."""
+
+    def fit(self, X_l, Y_l, X_unlabeled=None, Y_unlabeled=None, *, source_names=None, target_names=None,
+            callback=None, **_ignored):
+        s = self._settings()
+        if X_unlabeled is not None or Y_unlabeled is not None:
+            log.info("SupervisedSGPLVM ignores unlabelled data")
+        X_l, Y_l = _xy(X_l, Y_l)
+        if s["latent_dim"] == "auto" or s["n_neighbors"] == "auto":
+            raise ValueError("SupervisedSGPLVM needs an integer latent_dim ('auto' is for Retargeter)")
+        seeds = child_seeds(self.random_state, 4)
+        Xn, nx = normalize(X_l, per_column=s["per_column_x"], names=source_names)
+        Yn, ny = normalize(Y_l, per_column=s["per_column_y"], names=target_names)
+        Z0 = pca_init(Xn, Yn, s["latent_dim"], random_state=seeds[2])
+        self.model_ = train(Xn, Yn, Z0, n_labeled=X_l.shape[0], prior=None, theta3_max=s["theta3_max"],
+                            max_iter=s["max_iter"], callback=callback)
+        self.normalizer_x_, self.normalizer_y_ = nx, ny
+        self.unlabeled_index_x_ = np.zeros(0, dtype=np.intp)
+        self.unlabeled_index_y_ = np.zeros(0, dtype=np.intp)
+        self.prior_ = None
+        self.Z0_ = Z0
+        self.cv_results_ = None
+        self.n_features_in_, self.n_targets_ = nx.n_features, ny.n_features
+        self.latent_dim_ = int(s["latent_dim"])
+        self.n_neighbors_ = int(s["n_neighbors"])
+        self.settings_ = {k: v for k, v in s.items() if k != "random_state"}
+        self._resolve_noise(s)
+        return self
