@@ -96,6 +96,24 @@ def test_select_removes_labelled_window_and_duplicates():
     assert np.all(np.diff(idx) > 0)
 
 
+def test_subsample_never_returns_duplicates():
+    rng = np.random.default_rng(3)
+    base = rng.normal(size=(40, 4))
+    U = np.vstack([base, base, base[:10] + 1e-11])  # every row three or two times
+    ref = base[:5]
+    for method in ("random", "farthest"):
+        idx = select_unlabeled(U, n_samples=30, reference=ref, method=method, random_state=1)
+        assert idx.size == 30
+        P = U[idx]
+        d = np.sqrt(((P[:, None] - P[None]) ** 2).sum(-1)) + np.eye(30)
+        assert d.min() > 1e-6  # pairwise distinct
+        assert np.sqrt(((P[:, None] - ref[None]) ** 2).sum(-1)).min() > 1e-6  # no copy of a labelled row
+    # asking for more than there are distinct rows returns each distinct row once
+    for method in ("random", "farthest"):
+        idx = select_unlabeled(U, n_samples=100, reference=ref, method=method, random_state=1)
+        assert idx.size == 35
+
+
 def test_select_is_deterministic_and_sized():
     U = _shot()
     a = select_unlabeled(U, n_samples=40, exclude=[5], random_state=7)

@@ -116,15 +116,19 @@ def select_unlabeled(
     """Choose the unlabelled rows of one space.  Returns sorted int row indices into U.
 
     U           (T, d) candidate frames/poses (e.g. the whole shot), complete.
-    exclude     indices of rows of U that are labelled frames; they and their ± ``window`` neighbours in time
-                (row order) are removed [P: sequential mocap frames are near-duplicates].
+    exclude     indices (or a (T,) bool mask) of rows of U that are labelled frames; they and their ± ``window``
+                neighbours in time (row order) are removed [P: sequential mocap frames are near-duplicates].
     reference   (l, d) labelled rows: candidates within ``dedupe_tol`` (Euclidean, U's units) of one are removed.
-    dedupe_tol  duplicates among the candidates are also removed (the earliest row of a group is kept).
-    n_samples   how many to keep [P: 100]; all remaining rows when fewer remain (logged).
-    method      [C] "random": a uniform draw without replacement (follows the data's density);
+    dedupe_tol  no two selected rows lie within this distance of each other either.
+    n_samples   how many to keep [P: 100]; every remaining distinct row when fewer remain (logged).
+    method      [C] "random" (default): a uniform draw without replacement (follows the data's density);
                 "farthest": farthest-point sampling, started from the row farthest from ``reference`` (or from
                 the mean) — spreads the samples evenly over the space, outliers first.
     random_state  int/Generator; the selection is a deterministic function of (U, arguments, random_state).
+
+    Duplicates among the candidates are resolved lazily, in the order of the draw (a candidate is skipped when it
+    duplicates one already taken), so the cost is O(n_samples · T · d) rather than O(T² · d); when every
+    remaining row is taken, the earliest row of each group of duplicates is the one kept.
     """
     U = check_matrix(U, "U")
     T = U.shape[0]
@@ -132,6 +136,8 @@ def select_unlabeled(
     window = check_positive_int(window, "window", minimum=0)
     if method not in ("random", "farthest"):
         raise ValueError(f"method must be 'random' or 'farthest', got {method!r}")
+    if not (np.isfinite(dedupe_tol) and dedupe_tol >= 0):
+        raise ValueError(f"dedupe_tol must be finite and >= 0, got {dedupe_tol!r}")
     keep = np.ones(T, dtype=bool)
     if exclude is not None:
         ex = np.asarray(exclude)
@@ -146,55 +152,74 @@ def select_unlabeled(
             idx = ex + off
             keep[idx[(idx >= 0) & (idx < T)]] = False
     rows = np.flatnonzero(keep)
+    ref = None
     if reference is not None:
         ref = check_matrix(reference, "reference", n_cols=U.shape[1], min_rows=0)
         rows = rows[~_duplicate_of(U, rows, ref, dedupe_tol)]
-    # duplicates among candidates: keep the first of each group (a row is dropped if an earlier kept row matches)
-    if rows.size > 1:
-        dup = np.zeros(rows.size, dtype=bool)
-        for start in range(0, rows.size, _BLOCK):
-            stop = min(start + _BLOCK, rows.size)
-            # compare the block against every earlier-or-same candidate, then keep only strictly earlier matches
-            blk_rows = rows[start:stop]
-            ref_rows = rows[:stop]
-            R2 = sq_dists(U[blk_rows], U[ref_rows])
-            b2 = np.einsum("ij,ij->i", U[blk_rows], U[blk_rows])
-            r2 = np.einsum("ij,ij->i", U[ref_rows], U[ref_rows])
-            slack = dedupe_tol**2 + 1e-12 * (b2[:, None] + r2[None, :])
-            ii, jj = np.nonzero(R2 <= slack)
-            earlier = jj < (start + ii)
-            ii, jj = ii[earlier], jj[earlier]
-            if ii.size:
-                exact = np.sqrt(((U[blk_rows[ii]] - U[ref_rows[jj]]) ** 2).sum(axis=1)) <= dedupe_tol
-                dup[start + ii[exact]] = True
-        # a row is a duplicate if it matches any earlier candidate (transitive groups collapse to their first)
-        rows = rows[~dup]
     if rows.size == 0:
         raise ValueError("U: no unlabelled rows remain after removing labelled frames (± window) and duplicates")
-    if rows.size <= n_samples:
-        if rows.size < n_samples:
-            log.info("only %d unlabelled row(s) available (n_samples=%d): using them all", rows.size, n_samples)
-        return np.sort(rows)
-    rng = check_random_state(random_state)
-    if method == "random":
-        chosen = rng.choice(rows, size=n_samples, replace=False)
+    if method == "farthest":
+        chosen = _farthest_points(U, rows, n_samples, ref, dedupe_tol)
     else:
-        chosen = _farthest_points(U, rows, n_samples, reference)
+        order = rows if rows.size <= n_samples else check_random_state(random_state).permutation(rows)
+        chosen = _take_distinct(U, order, n_samples, dedupe_tol)
+    if chosen.size < n_samples:
+        log.info("only %d distinct unlabelled row(s) available (n_samples=%d): using them all", chosen.size,
+                 n_samples)
     return np.sort(chosen)
 
 
-def _farthest_points(U: np.ndarray, rows: np.ndarray, n_samples: int, reference) -> np.ndarray:
+def _take_distinct(U: np.ndarray, order: np.ndarray, n_samples: int, tol: float) -> np.ndarray:
+    """The first ``n_samples`` rows of ``order`` none of which duplicates an earlier taken one (within tol)."""
+    taken: list[np.ndarray] = []
+    n_taken = 0
+    pos = 0
+    while n_taken < n_samples and pos < order.size:
+        blk = order[pos : pos + max(n_samples - n_taken, 64)]
+        pos += blk.size
+        ok = np.ones(blk.size, dtype=bool)
+        if n_taken:
+            ok &= ~_duplicate_of(U, blk, U[np.concatenate(taken)], tol)
+        # within the block: drop a row that duplicates an earlier row of the block
+        within = _pairs_within(U[blk], tol)
+        for i, j in within:  # i < j; few pairs (only real duplicates)
+            if ok[i]:
+                ok[j] = False
+        good = blk[ok][: n_samples - n_taken]
+        taken.append(good)
+        n_taken += good.size
+    return np.concatenate(taken) if taken else np.empty(0, dtype=np.intp)
+
+
+def _pairs_within(P: np.ndarray, tol: float) -> list[tuple[int, int]]:
+    """Pairs (i, j), i < j, of rows of P within Euclidean distance tol (screened, then checked exactly)."""
+    R2 = sq_dists(P, P)
+    p2 = np.einsum("ij,ij->i", P, P)
+    slack = tol * tol + 1e-12 * (p2[:, None] + p2[None, :])
+    ii, jj = np.nonzero(np.triu(R2 <= slack, k=1))
+    if ii.size == 0:
+        return []
+    exact = np.sqrt(((P[ii] - P[jj]) ** 2).sum(axis=1)) <= tol
+    return sorted(zip(ii[exact].tolist(), jj[exact].tolist()))
+
+
+def _farthest_points(U: np.ndarray, rows: np.ndarray, n_samples: int, reference, tol: float) -> np.ndarray:
+    """Greedy farthest-point sampling of ``rows``; stops early when every remaining row is within tol of a pick."""
     P = U[rows]
     if reference is not None and len(reference):
-        dmin = sq_dists(P, np.asarray(reference, dtype=np.float64)).min(axis=1)
+        dmin = sq_dists(P, reference).min(axis=1)
     else:
         dmin = sq_dists(P, P.mean(axis=0, keepdims=True))[:, 0]
-    chosen = np.empty(n_samples, dtype=np.intp)
-    for i in range(n_samples):
+    p2 = np.einsum("ij,ij->i", P, P)
+    chosen = []
+    for _ in range(min(n_samples, rows.size)):
         j = int(np.argmax(dmin))
-        chosen[i] = j
+        if chosen and dmin[j] <= tol * tol + 1e-12 * 2.0 * p2[j]:
+            break  # everything left duplicates a pick
+        chosen.append(j)
         np.minimum(dmin, sq_dists(P, P[j : j + 1])[:, 0], out=dmin)
-    return rows[chosen]
+        dmin[j] = -1.0  # never again
+    return rows[np.asarray(chosen, dtype=np.intp)]
 
 
 @dataclass
