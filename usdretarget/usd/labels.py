@@ -1,0 +1,432 @@
+"""Label authoring: RetargetLabel prims ("this source frame looks like that pose") in a layer of their own.
+
+The mechanism (the animator's files are never edited):
+
+* The labels of shot ``SHOT.usda`` live in ``SHOT_labels.usda`` beside it (:func:`labels_layer_path`). That
+  layer holds ``def RetargetLabel`` prims under the labels scope (``/Correspondences`` by default, or the scope
+  the shot's existing labels use), authored with the Sdf API and saved atomically, with the shot's
+  ``timeCodesPerSecond`` so label times mean the same frames.
+* :func:`open_shot` opens the shot with its labels layer, when present, sublayered into the stage's
+  *session layer*: strongest, so label edits win; no user layer is touched.  ``usdretarget run`` and every
+  ``label`` subcommand open shots this way.  A TD who prefers a file-only set-up adds
+  ``@./SHOT_labels.usda@`` once as the FIRST (strongest) entry of the shot's ``subLayers``; open_shot then
+  sees it in the layer stack and does not add it twice.
+* Removing a label defined in the labels layer deletes its prim spec; removing a label the animator authored
+  elsewhere writes ``over <label> (active = false)`` into the labels layer (it can be re-activated by deleting
+  that over), so even then the animator's layer is unchanged.
+
+Times are stage time codes of the composed shot (``sourceTime`` of the source prim, ``poseTime`` of the pose
+library animation); both are timecode-valued, so layer offsets of references apply.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import re
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+from pxr import Sdf, Usd, UsdGeom, UsdSkel
+
+from usdretarget.errors import InputError
+
+log = logging.getLogger("usdretarget.usd.labels")
+
+LABELS_SUFFIX = "_labels.usda"
+DEFAULT_SCOPE = "/Correspondences"
+LABEL_TYPE = "RetargetLabel"
+LABELS_KEY = "usdretarget:labelsFor"
+_LABEL_NAME = re.compile(r"^Label_(\d+)$")
+
+
+def labels_layer_path(shot_path: str | Path) -> Path:
+    """``dir/SHOT.usda`` -> ``dir/SHOT_labels.usda`` (the convention :func:`open_shot` follows)."""
+    shot_path = Path(shot_path)
+    return shot_path.with_name(shot_path.name.split(".")[0] + LABELS_SUFFIX)
+
+
+def _layer_stack_paths(stage: Usd.Stage) -> set[Path]:
+    out = set()
+    for layer in stage.GetLayerStack(includeSessionLayers=True):
+        if layer.realPath:
+            out.add(Path(layer.realPath).resolve())
+    return out
+
+
+def open_shot(shot_path: str | Path, *, labels: str | Path | bool | None = None) -> Usd.Stage:
+    """Open the shot stage with its labels layer composed in (see the module docstring).
+
+    labels: None -> ``SHOT_labels.usda`` when it exists; a path -> that labels layer (must exist); False -> the
+    shot alone.  Missing or unreadable shot -> InputError naming the file.
+    """
+    from usdretarget.usd.output import open_layer, open_stage
+
+    shot_path = Path(shot_path)
+    if labels is False:
+        return open_stage(shot_path, what="shot")
+    label_path = labels_layer_path(shot_path) if labels in (None, True) else Path(labels)
+    if not label_path.is_file():
+        if labels not in (None, True):
+            raise InputError(f"{label_path}: labels layer not found")
+        return open_stage(shot_path, what="shot")
+    stage = open_stage(shot_path, what="shot")
+    if label_path.resolve() in _layer_stack_paths(stage):
+        return stage  # the TD sublayered it into the shot already
+    open_layer(label_path, what="labels layer", fresh=False)  # readable, or InputError naming it
+    session = Sdf.Layer.CreateAnonymous("labels_session.usda")
+    session.subLayerPaths.append(str(label_path.resolve()))
+    root = stage.GetRootLayer()
+    return Usd.Stage.Open(root, session)
+
+
+@dataclass
+class LabelRecord:
+    """One composed RetargetLabel: prim path, source prim path, sourceTime, poseAnimation path, poseTime, and
+    ``in_labels_layer`` True when the labels layer defines it (False: authored in the animator's layers)."""
+
+    path: str
+    source: str
+    source_time: float
+    pose_animation: str
+    pose_time: float
+    in_labels_layer: bool
+
+
+def _target(prim: Usd.Prim, name: str) -> str:
+    rel = prim.GetRelationship(name)
+    targets = rel.GetForwardedTargets() if rel else []
+    return str(targets[0]) if targets else ""
+
+
+def _time(prim: Usd.Prim, name: str) -> float:
+    attr = prim.GetAttribute(name)
+    value = attr.Get() if attr else None
+    return float(value) if value is not None else 0.0
+
+
+def _defined_in(prim: Usd.Prim, layer: Sdf.Layer | None) -> bool:
+    if layer is None:
+        return False
+    for spec in prim.GetPrimStack():
+        if spec.layer == layer and spec.specifier == Sdf.SpecifierDef:
+            return True
+    return False
+
+
+def list_labels(stage: Usd.Stage, *, labels_layer: Sdf.Layer | None = None) -> list[LabelRecord]:
+    """Every active RetargetLabel prim of the composed stage, ordered by source then sourceTime."""
+    out = []
+    for prim in stage.Traverse():
+        if prim.GetTypeName() != LABEL_TYPE:
+            continue
+        out.append(
+            LabelRecord(
+                path=str(prim.GetPath()),
+                source=_target(prim, "source"),
+                source_time=_time(prim, "sourceTime"),
+                pose_animation=_target(prim, "poseAnimation"),
+                pose_time=_time(prim, "poseTime"),
+                in_labels_layer=_defined_in(prim, labels_layer),
+            )
+        )
+    return sorted(out, key=lambda r: (r.source, r.source_time, r.path))
+
+
+def _is_defined(stage: Usd.Stage, path) -> bool:
+    prim = stage.GetPrimAtPath(path)
+    return bool(prim) and prim.IsDefined()
+
+
+def _time_range(prim: Usd.Prim) -> tuple[float, float] | None:
+    """(first, last) time code of the data a source or pose prim animates; None when not time-sampled."""
+    attrs = []
+    if prim.IsA(UsdSkel.Animation):
+        attrs.append(UsdSkel.Animation(prim).GetBlendShapeWeightsAttr())
+    elif prim.IsA(UsdGeom.PointBased):
+        attrs.append(UsdGeom.PointBased(prim).GetPointsAttr())
+    else:
+        attrs += [a for a in prim.GetAttributes() if a.GetTypeName() in (Sdf.ValueTypeNames.Float, Sdf.ValueTypeNames.Double)]
+    times = [t for a in attrs if a for t in (a.GetTimeSamples() or [])]
+    return (min(times), max(times)) if times else None
+
+
+class LabelEditor:
+    """Add/remove labels of one shot; the changes go to the shot's labels layer only.
+
+    ``LabelEditor(shot_path)`` opens the composed shot (with the labels layer, if any); ``add``/``remove``
+    validate against it and edit an in-memory copy of the labels layer; ``save()`` writes it atomically (the
+    layer is created on first save with the shot's time metadata).
+    """
+
+    def __init__(self, shot_path: str | Path, *, labels_path: str | Path | None = None):
+        from usdretarget.usd.output import copy_stage_metadata, open_layer, open_stage
+
+        self.shot_path = Path(shot_path)
+        self.labels_path = Path(labels_path) if labels_path else labels_layer_path(self.shot_path)
+        if self.labels_path.resolve() == self.shot_path.resolve():
+            raise InputError(f"{self.labels_path}: the labels layer cannot be the shot itself")
+        if self.labels_path.suffix != ".usda":
+            raise InputError(f"{self.labels_path}: the labels layer must be a .usda file")
+        if self.labels_path.is_file():
+            # edit the registry's layer in place: the composed stage sees every edit live
+            self.layer = open_layer(self.labels_path, what="labels layer", fresh=False)
+            self.stage = open_shot(self.shot_path, labels=self.labels_path)
+            root = self.stage.GetRootLayer()
+        else:
+            shot_stage = open_stage(self.shot_path, what="shot")
+            root = shot_stage.GetRootLayer()
+            self.layer = Sdf.Layer.CreateAnonymous("labels.usda")
+            copy_stage_metadata(root, self.layer, include_default_prim=False)
+            self.layer.documentation = (
+                f"Labelled correspondences for {self.shot_path.name}, written by usdretarget label. "
+                "Composed by usdretarget over the shot (session sublayer); the shot's files are not edited."
+            )
+            data = dict(self.layer.customLayerData)
+            data[LABELS_KEY] = self.shot_path.name
+            self.layer.customLayerData = data
+            session = Sdf.Layer.CreateAnonymous("labels_session.usda")
+            session.subLayerPaths.append(self.layer.identifier)
+            self.stage = Usd.Stage.Open(root, session)
+        tcps_shot, tcps_labels = float(root.timeCodesPerSecond), float(self.layer.timeCodesPerSecond)
+        if tcps_shot != tcps_labels:
+            log.warning(
+                "%s: timeCodesPerSecond %g differs from the shot's %g; new label times are written in the shot's "
+                "time and scaled on composition", self.labels_path, tcps_labels, tcps_shot,
+            )
+        self._scale = tcps_labels / tcps_shot
+        self.changed = False
+
+    # ---------------------------------------------------------------------------------------------- queries
+    def labels(self) -> list[LabelRecord]:
+        """The composed labels, with this editor's unsaved changes."""
+        return list_labels(self.stage, labels_layer=self.layer)
+
+    _composed_labels = labels
+
+    def default_scope(self) -> str:
+        """The parent of the existing labels when they share one, else ``/Correspondences``."""
+        parents = Counter(str(Sdf.Path(r.path).GetParentPath()) for r in self._composed_labels())
+        return parents.most_common(1)[0][0] if parents else DEFAULT_SCOPE
+
+    def _default_target(self, attr: str) -> str:
+        values = Counter(getattr(r, attr) for r in self._composed_labels() if getattr(r, attr))
+        if not values:
+            return ""
+        (best, n), *rest = values.most_common()
+        if rest and rest[0][1] == n:
+            return ""
+        return best
+
+    # ---------------------------------------------------------------------------------------------- editing
+    def _check_prim(self, path: str, what: str, time: float, option: str) -> str:
+        where = self.shot_path
+        if not path:
+            raise InputError(f"{where}: no {what} given and none can be inferred from existing labels; pass {option}")
+        try:
+            sdf_path = Sdf.Path(path)
+        except Exception:  # noqa: BLE001 - pxr raises assorted errors on malformed paths
+            sdf_path = Sdf.Path()
+        if sdf_path.isEmpty or not sdf_path.IsAbsolutePath() or not sdf_path.IsPrimPath():
+            raise InputError(f"{where}: {option} {path!r} is not an absolute prim path")
+        prim = self.stage.GetPrimAtPath(sdf_path)
+        if not prim or not prim.IsActive():
+            raise InputError(f"{where}: no prim {path} in the shot ({what}, {option})")
+        if what == "pose animation" and not prim.IsA(UsdSkel.Animation):
+            raise InputError(f"{where}: {path} is a {prim.GetTypeName() or 'typeless prim'}, not a SkelAnimation ({option})")
+        if what == "source" and not (
+            prim.IsA(UsdSkel.Animation) or prim.IsA(UsdGeom.PointBased) or prim.HasAPI("MocapMarkersAPI")
+        ):
+            log.warning("%s: source %s is neither a marker set nor a SkelAnimation", where, path)
+        span = _time_range(prim)
+        if span is not None and not (span[0] - 1e-6 <= time <= span[1] + 1e-6):
+            raise InputError(
+                f"{where}: time {time:g} is outside {path}'s animation (time codes {span[0]:g}..{span[1]:g})"
+            )
+        return str(sdf_path)
+
+    @staticmethod
+    def _next_name(taken: Iterable[str]) -> str:
+        used = {int(m.group(1)) for n in taken if (m := _LABEL_NAME.match(n))}
+        k = max(used, default=0) + 1
+        return f"Label_{k:02d}"
+
+    def add(
+        self,
+        source_time: float,
+        pose_time: float,
+        *,
+        source: str | None = None,
+        pose_animation: str | None = None,
+        name: str | None = None,
+        scope: str | None = None,
+        replace: bool = False,
+    ) -> str:
+        """Add one label; returns its prim path. Unknown prims, times outside the animation, a name in use or
+        a second label of the same source frame (without ``replace``) -> InputError."""
+        source = self._check_prim(source or self._default_target("source"), "source", float(source_time), "--source")
+        pose = self._check_prim(
+            pose_animation or self._default_target("pose_animation"), "pose animation", float(pose_time), "--pose-anim"
+        )
+        existing = self._composed_labels()
+        clash = [r for r in existing if r.source == source and abs(r.source_time - float(source_time)) < 1e-6]
+        if clash and not replace:
+            raise InputError(
+                f"{self.shot_path}: {clash[0].path} already labels {source} at time {float(source_time):g} "
+                "(use --replace to replace it)"
+            )
+        for r in clash:
+            self._remove_record(r)
+        scope = scope or self.default_scope()
+        if not Sdf.Path.IsValidPathString(scope) or not Sdf.Path(scope).IsAbsolutePath():
+            raise InputError(f"{self.shot_path}: --scope {scope!r} is not an absolute prim path")
+        siblings = {Sdf.Path(r.path).name for r in existing if str(Sdf.Path(r.path).GetParentPath()) == scope}
+        scope_prim = self.stage.GetPrimAtPath(scope)
+        if scope_prim:
+            siblings |= {c.GetName() for c in scope_prim.GetAllChildren()}
+        name = name or self._next_name(siblings)
+        if not Sdf.Path.IsValidIdentifier(name):
+            raise InputError(f"{self.shot_path}: label name {name!r} is not a valid prim name")
+        if name in siblings - {Sdf.Path(r.path).name for r in clash}:
+            raise InputError(f"{self.shot_path}: {scope}/{name} already exists")
+        path = Sdf.Path(scope).AppendChild(name)
+        undefined = [a for a in path.GetParentPath().GetPrefixes() if not _is_defined(self.stage, a)]
+        with Sdf.ChangeBlock():
+            spec = Sdf.CreatePrimInLayer(self.layer, path)  # ancestors are created as overs
+            for ancestor in undefined:
+                self.layer.GetPrimAtPath(ancestor).specifier = Sdf.SpecifierDef
+            spec.specifier = Sdf.SpecifierDef
+            spec.typeName = LABEL_TYPE
+            for rel_name, target in (("source", source), ("poseAnimation", pose)):
+                rel = Sdf.RelationshipSpec(spec, rel_name, False)
+                rel.targetPathList.explicitItems = [Sdf.Path(target)]
+            for attr_name, value in (("sourceTime", source_time), ("poseTime", pose_time)):
+                attr = Sdf.AttributeSpec(spec, attr_name, Sdf.ValueTypeNames.TimeCode)
+                attr.default = Sdf.TimeCode(float(value) * self._scale)
+        self.changed = True
+        log.info("%s: %s = %s @ %g  <->  %s @ %g", self.labels_path, path, source, source_time, pose, pose_time)
+        return str(path)
+
+    def _remove_record(self, record: LabelRecord) -> None:
+        path = Sdf.Path(record.path)
+        spec = self.layer.GetPrimAtPath(path)
+        defined_elsewhere = any(
+            s.layer != self.layer and s.specifier == Sdf.SpecifierDef
+            for s in self.stage.GetPrimAtPath(path).GetPrimStack()
+        ) if self.stage.GetPrimAtPath(path) else False
+        with Sdf.ChangeBlock():
+            if spec is not None:
+                parent = self.layer.GetPrimAtPath(path.GetParentPath()) or self.layer.pseudoRoot
+                del parent.nameChildren[path.name]
+            if defined_elsewhere:
+                over = Sdf.CreatePrimInLayer(self.layer, path)
+                over.specifier = Sdf.SpecifierOver
+                over.active = False
+                log.info("%s: %s is the animator's label; deactivated in the labels layer", self.labels_path, path)
+        self.changed = True
+
+    def remove(self, names: Sequence[str] = (), *, source_time: float | None = None, source: str | None = None) -> list[str]:
+        """Remove labels by name/path, or the label(s) of ``source_time`` (optionally of ``source`` only).
+        Unknown names or no label at that time -> InputError. Returns the removed paths."""
+        records = self._composed_labels()
+        chosen: list[LabelRecord] = []
+        for name in names:
+            hits = [r for r in records if r.path == name or Sdf.Path(r.path).name == name]
+            if not hits:
+                raise InputError(f"{self.shot_path}: no label named {name!r} (see `usdretarget label list`)")
+            if len(hits) > 1:
+                raise InputError(f"{self.shot_path}: {name!r} names several labels ({', '.join(h.path for h in hits)}); give the path")
+            chosen += hits
+        if source_time is not None:
+            hits = [
+                r for r in records
+                if abs(r.source_time - float(source_time)) < 1e-6 and (source is None or r.source == source)
+            ]
+            if not hits:
+                raise InputError(f"{self.shot_path}: no label at source time {float(source_time):g}")
+            chosen += hits
+        if not chosen:
+            raise InputError(f"{self.shot_path}: name the label(s) to remove or give --source-time")
+        done = []
+        for r in {r.path: r for r in chosen}.values():
+            self._remove_record(r)
+            done.append(r.path)
+        return done
+
+    def import_csv(self, csv_path: str | Path, *, replace: bool = False, scope: str | None = None) -> list[str]:
+        """Add every pair of a CSV file (header ``source_time,pose_time`` and optionally ``source``,
+        ``pose_anim``, ``name``). All rows are checked before anything is kept; errors name file and line."""
+        csv_path = Path(csv_path)
+        try:
+            text = csv_path.read_text(encoding="utf-8-sig")
+        except FileNotFoundError:
+            raise InputError(f"{csv_path}: file not found") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"{csv_path}: cannot read as text ({exc})") from None
+        rows = list(csv.reader(text.splitlines()))
+        rows = [r for r in rows if any(c.strip() for c in r)]
+        if not rows:
+            raise InputError(f"{csv_path}: empty file (expected a header source_time,pose_time[,source,pose_anim,name])")
+        header = [c.strip().lower().replace("-", "_") for c in rows[0]]
+        aliases = {"pose_animation": "pose_anim", "sourcetime": "source_time", "posetime": "pose_time"}
+        header = [aliases.get(h, h) for h in header]
+        known = {"source_time", "pose_time", "source", "pose_anim", "name"}
+        missing = [c for c in ("source_time", "pose_time") if c not in header]
+        unknown = [c for c in header if c not in known]
+        if missing or unknown:
+            raise InputError(
+                f"{csv_path}: line 1: header must name source_time and pose_time (optional source, pose_anim, name)"
+                + (f"; missing {', '.join(missing)}" if missing else "")
+                + (f"; unknown column(s) {', '.join(unknown)}" if unknown else "")
+            )
+        if len(rows) == 1:
+            raise InputError(f"{csv_path}: no label rows after the header")
+        snapshot = Sdf.Layer.CreateAnonymous("labels_backup.usda")
+        snapshot.TransferContent(self.layer)
+        added = []
+        try:
+            for lineno, row in enumerate(rows[1:], start=2):
+                if len(row) != len(header):
+                    raise InputError(f"{csv_path}: line {lineno}: {len(row)} fields, expected {len(header)}")
+                rec = {h: c.strip() for h, c in zip(header, row)}
+                try:
+                    st, pt = float(rec["source_time"]), float(rec["pose_time"])
+                except ValueError:
+                    raise InputError(f"{csv_path}: line {lineno}: source_time and pose_time must be numbers") from None
+                if not (np.isfinite(st) and np.isfinite(pt)):
+                    raise InputError(f"{csv_path}: line {lineno}: times must be finite")
+                try:
+                    added.append(
+                        self.add(st, pt, source=rec.get("source") or None, pose_animation=rec.get("pose_anim") or None,
+                                 name=rec.get("name") or None, scope=scope, replace=replace)
+                    )
+                except InputError as exc:
+                    raise InputError(f"{csv_path}: line {lineno}: {exc}") from None
+        except InputError:
+            self.layer.TransferContent(snapshot)
+            raise
+        return added
+
+    def save(self) -> Path | None:
+        """Write the labels layer atomically (only when something changed). Returns its path or None."""
+        from usdretarget.usd.output import atomic_export
+
+        if not self.changed:
+            return None
+        atomic_export([(self.layer, self.labels_path)])
+        self.changed = False
+        return self.labels_path
+
+
+__all__ = [
+    "DEFAULT_SCOPE",
+    "LABELS_SUFFIX",
+    "LabelEditor",
+    "LabelRecord",
+    "labels_layer_path",
+    "list_labels",
+    "open_shot",
+]
