@@ -1,0 +1,213 @@
+"""Validate a USD file: USD's own validators (``pxr.UsdValidation``) plus usdretarget's checks.
+
+usdretarget checks (codes ``usdretarget:*``):
+
+- ``SchemaNotRegistered`` (error): a prim uses a usdretarget type or API schema USD does not know (the
+  plugin was registered too late or is missing; see ``PXR_PLUGINPATH_NAME``).
+- ``UnknownPrimType`` / ``UnknownAPISchema`` (warning): any other prim type or API schema USD cannot resolve.
+- ``MarkersNotPoints`` (error): a marker set (``MocapMarkersAPI`` or ``mocap:markerNames``) that is not
+  a ``UsdGeom.Points``.
+- ``MarkersNoTimeSamples`` (error): a marker set whose ``points`` carry no time samples.
+- ``MarkerCountMismatch`` (error): without ``ids``, a ``points`` sample whose length differs from the
+  number of marker names.
+- ``NonFinite`` (error): NaN or inf in a floating-point attribute value (default or any time sample).
+- ``InvalidModel`` (error): a usdretarget model layer that does not read back.
+
+Issues are returned in a stable order (USD validators first, then ours, each by path and time).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from pxr import Usd, UsdGeom, UsdValidation
+
+from usdretarget.errors import InputError
+from usdretarget.usd.diff import _numeric
+from usdretarget.usd.output import open_stage
+
+__all__ = ["Issue", "SEVERITIES", "check_file", "check_stage", "usd_validator_names"]
+
+_log = logging.getLogger("usdretarget.usd.check")
+
+SEVERITIES = ("error", "warning", "info")
+_SEVERITY = {
+    UsdValidation.ValidationErrorType.Error: "error",
+    UsdValidation.ValidationErrorType.Warn: "warning",
+    UsdValidation.ValidationErrorType.Info: "info",
+}
+_OUR_TYPES = ("RetargetGraph", "RetargetNode", "RetargetLabel", "RetargetUnlabeledSource", "RetargetModel",
+              "RetargetChannelMap")
+_OUR_APIS = ("MocapMarkersAPI",)
+
+
+@dataclass(frozen=True)
+class Issue:
+    """One finding: ``severity`` (error/warning/info), ``code`` (validator error identifier or
+    ``usdretarget:<Name>``), ``path`` (prim or property path, ``/`` for the stage), ``message``,
+    ``time`` (time code of the first offending sample, or None)."""
+
+    severity: str
+    code: str
+    path: str
+    message: str
+    time: float | None = None
+
+    def __str__(self) -> str:
+        when = f" @ {self.time:g}" if self.time is not None else ""
+        return f"{self.severity}: {self.path}{when}: {self.message} [{self.code}]"
+
+
+def usd_validator_names() -> list[str]:
+    """Names of every validator UsdValidation knows (plugins loaded on demand)."""
+    return sorted(m.name for m in UsdValidation.ValidationRegistry().GetAllValidatorMetadata() if not m.isSuite)
+
+
+def _usd_validation(stage: Usd.Stage, skip: Iterable[str]) -> list[Issue]:
+    skip = set(skip)
+    registry = UsdValidation.ValidationRegistry()
+    validators = [v for v in registry.GetOrLoadAllValidators() if v.GetMetadata().name not in skip]
+    if not validators:
+        return []
+    issues = []
+    for error in UsdValidation.ValidationContext(validators).Validate(stage):
+        if error.HasNoError():
+            continue
+        severity = _SEVERITY.get(error.GetType())
+        if severity is None:
+            continue
+        path = "/"
+        for site in error.GetSites():
+            if site.IsProperty():
+                path = str(site.GetProperty().GetPath())
+                break
+            if site.IsPrim():
+                path = str(site.GetPrim().GetPath())
+                break
+        issues.append(Issue(severity, error.GetIdentifier(), path, error.GetMessage().strip()))
+    return sorted(set(issues), key=lambda i: (i.path, i.code, i.message))
+
+
+def _schema_checks(prim: Usd.Prim) -> list[Issue]:
+    issues = []
+    path = str(prim.GetPath())
+    info = prim.GetPrimTypeInfo()
+    type_name = str(prim.GetTypeName())
+    if type_name and info.GetSchemaType().isUnknown:
+        if type_name in _OUR_TYPES:
+            issues.append(Issue("error", "usdretarget:SchemaNotRegistered", path,
+                                f"type {type_name} is a usdretarget schema USD does not know: import usdretarget "
+                                "before opening stages, or add usdretarget/schemas to PXR_PLUGINPATH_NAME"))
+        else:
+            issues.append(Issue("warning", "usdretarget:UnknownPrimType", path, f"unknown prim type {type_name!r}"))
+    valid = set(prim.GetAppliedSchemas())
+    for api in info.GetAppliedAPISchemas():
+        if api in valid:
+            continue
+        base = Usd.SchemaRegistry.GetTypeNameAndInstance(api)[0]
+        if base in _OUR_APIS:
+            issues.append(Issue("error", "usdretarget:SchemaNotRegistered", path,
+                                f"API schema {api} is a usdretarget schema USD does not know: import usdretarget "
+                                "before opening stages, or add usdretarget/schemas to PXR_PLUGINPATH_NAME"))
+        else:
+            issues.append(Issue("warning", "usdretarget:UnknownAPISchema", path, f"unknown API schema {api!r}"))
+    return issues
+
+
+def _is_marker_set(prim: Usd.Prim) -> bool:
+    return "MocapMarkersAPI" in prim.GetPrimTypeInfo().GetAppliedAPISchemas() or prim.HasAttribute(
+        "mocap:markerNames")
+
+
+def _marker_checks(prim: Usd.Prim) -> list[Issue]:
+    path = str(prim.GetPath())
+    if not prim.IsA(UsdGeom.Points):
+        return [Issue("error", "usdretarget:MarkersNotPoints", path,
+                      f"marker set must be a UsdGeom.Points, found type {prim.GetTypeName() or '(none)'!r}")]
+    points = UsdGeom.Points(prim).GetPointsAttr()
+    times = points.GetTimeSamples()
+    if not times:
+        return [Issue("error", "usdretarget:MarkersNoTimeSamples", f"{path}.points",
+                      "marker set has no time samples on points")]
+    names_attr = prim.GetAttribute("mocap:markerNames")
+    names = names_attr.Get() if names_attr else None
+    if names is None or UsdGeom.Points(prim).GetIdsAttr().HasAuthoredValue():
+        return []
+    n_names = len(names)
+    bad = [(t, len(v)) for t in times if (v := points.Get(t)) is not None and len(v) != n_names]
+    if bad:
+        t, n = bad[0]
+        return [Issue("error", "usdretarget:MarkerCountMismatch", f"{path}.points",
+                      f"{len(bad)} of {len(times)} samples do not hold one point per marker name "
+                      f"({n} points, {n_names} names) and no ids are authored", t)]
+    return []
+
+
+def _is_float(value) -> bool:
+    arr = _numeric(value)
+    return arr is not None and arr.dtype.kind == "f"
+
+
+def _finite_checks(prim: Usd.Prim) -> list[Issue]:
+    issues = []
+    for attr in prim.GetAttributes():
+        if not attr.HasAuthoredValue():
+            continue
+        times = attr.GetTimeSamples()
+        first = attr.Get(times[0]) if times else attr.Get(Usd.TimeCode.Default())
+        if first is None or not _is_float(first):
+            continue  # not floating point (the value type is the same at every time)
+        candidates = [(t, attr.Get(t)) for t in times] if times else [(None, first)]
+        bad_times = [t for t, value in candidates
+                     if (arr := _numeric(value)) is not None and not np.isfinite(arr).all()]
+        if bad_times:
+            where = "its default value" if bad_times[0] is None else f"{len(bad_times)} time sample(s)"
+            issues.append(Issue("error", "usdretarget:NonFinite", str(attr.GetPath()),
+                                f"NaN or inf in {where}", bad_times[0]))
+    return issues
+
+
+def _model_checks(path: str, stage: Usd.Stage) -> list[Issue]:
+    from usdretarget.usd.model_io import MODEL_LAYER_KEY, MODEL_TYPE, read_model_layer
+
+    layer = stage.GetRootLayer()
+    if not layer.customLayerData.get(MODEL_LAYER_KEY, False):
+        return []
+    issues = []
+    for prim in layer.rootPrims:
+        if prim.typeName != MODEL_TYPE:
+            continue
+        try:
+            read_model_layer(path, prim_path=str(prim.path))
+        except InputError as exc:
+            issues.append(Issue("error", "usdretarget:InvalidModel", str(prim.path), str(exc)))
+    return issues
+
+
+def check_stage(stage: Usd.Stage, *, usd_validators: bool = True, skip: Iterable[str] = ()) -> list[Issue]:
+    """Issues of a composed stage: UsdValidation (all registered validators but ``skip``) + our checks."""
+    issues = _usd_validation(stage, skip) if usd_validators else []
+    ours: list[Issue] = []
+    predicate = Usd.TraverseInstanceProxies(Usd.PrimAllPrimsPredicate)
+    for prim in stage.Traverse(predicate):
+        ours.extend(_schema_checks(prim))
+        if _is_marker_set(prim):
+            ours.extend(_marker_checks(prim))
+        ours.extend(_finite_checks(prim))
+    ours.sort(key=lambda i: (i.path, i.time is not None, i.time or 0.0, i.code))
+    return issues + ours
+
+
+def check_file(path: str | os.PathLike, *, usd_validators: bool = True, skip: Iterable[str] = ()) -> list[Issue]:
+    """Validate a USD file (opened as a composed stage). Missing or non-USD files raise InputError."""
+    path = os.fspath(path)
+    stage = open_stage(path, what="USD file")
+    issues = check_stage(stage, usd_validators=usd_validators, skip=skip)
+    issues.extend(_model_checks(path, stage))
+    _log.debug("%s: %d issues", path, len(issues))
+    return issues
+
