@@ -162,6 +162,16 @@ def test_train_is_deterministic():
     assert np.array_equal(a.Z, b.Z) and np.array_equal(a.theta_x, b.theta_x) and a.energy == b.energy
 
 
+def test_parallel_evaluation_gives_identical_results():
+    X, Y, l, _ = _problem(l=8, m=30, n=30)
+    p = build_lle_prior(X, Y, l, n_neighbors=6)
+    Z0 = align_init(p, 2)
+    a = train(X, Y, Z0, n_labeled=l, prior=p, max_iter=30, parallel=True)
+    b = train(X, Y, Z0, n_labeled=l, prior=p, max_iter=30, parallel=False)
+    assert a.info["parallel"] and not b.info["parallel"]
+    assert np.array_equal(a.Z, b.Z) and np.array_equal(a.theta_y, b.theta_y) and a.energy == b.energy
+
+
 def test_callback_reports_and_can_stop():
     calls = []
 

@@ -19,7 +19,10 @@ one thread (these N×N operations are ~10× slower multi-threaded on a small mac
 from __future__ import annotations
 
 import logging
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -204,21 +207,26 @@ def gp_nll(Z, theta, *, D=None, DDt=None, d=None) -> float:
 class _Energy:
     """E and ∂E over the packed vector p = [Z.ravel(), log Φ_X, log Φ_Y]."""
 
-    def __init__(self, data_x: GPData, data_y: GPData, x_rows, y_rows, N: int, dz: int, L):
+    def __init__(self, data_x: GPData, data_y: GPData, x_rows, y_rows, N: int, dz: int, L, executor=None):
         self.data_x, self.data_y = data_x, data_y
         self.x_rows, self.y_rows = x_rows, y_rows
         self.N, self.dz = N, dz
         self.L = L  # sparse (N, N) or None for the identity
+        self.executor = executor  # optional 1-worker pool: the Y-GP runs beside the X-GP (LAPACK releases the GIL)
         self.n_eval = 0
-        self.last = (None, np.nan)
 
     def unpack(self, p):
         nz = self.N * self.dz
         return p[:nz].reshape(self.N, self.dz), np.exp(p[nz : nz + 3]), np.exp(p[nz + 3 : nz + 6])
 
     def parts(self, Z, theta_x, theta_y):
-        ex, gzx, gtx = _nll_core(Z[self.x_rows], theta_x, self.data_x)
-        ey, gzy, gty = _nll_core(Z[self.y_rows], theta_y, self.data_y)
+        if self.executor is not None:
+            fut = self.executor.submit(_nll_core, Z[self.y_rows], theta_y, self.data_y)
+            ex, gzx, gtx = _nll_core(Z[self.x_rows], theta_x, self.data_x)
+            ey, gzy, gty = fut.result()
+        else:
+            ex, gzx, gtx = _nll_core(Z[self.x_rows], theta_x, self.data_x)
+            ey, gzy, gty = _nll_core(Z[self.y_rows], theta_y, self.data_y)
         LZ = Z.copy() if self.L is None else np.asarray(self.L @ Z)
         ep = 0.5 * float(np.sum(Z * LZ))
         gZ = LZ
@@ -299,6 +307,7 @@ def train(
     ftol: float = 1e-9,
     gtol: float = 1e-5,
     callback=None,
+    parallel: bool | None = None,
 ) -> SharedGPLVM:
     """Fit the shared GPLVM.  Returns a :class:`~usdretarget.model.sgplvm.SharedGPLVM`.
 
@@ -312,6 +321,8 @@ def train(
              makes the mappings stiff.
     max_iter, ftol, gtol  L-BFGS-B iterations and its tolerances (scipy's ``maxiter``, ``ftol``, ``gtol``) [C].
     callback optional ``callback(iteration, energy)`` after every iteration; returning True stops training.
+    parallel evaluate the Y-GP in a second thread beside the X-GP (both single-threaded BLAS) [C]; None = when
+             the machine has at least 2 CPUs.  The arithmetic is the same either way (identical results).
 
     The returned model holds X = Xn_all and Y = Yn_all, the final energy, the iteration count, the
     per-iteration energies in ``history`` and optimiser details in ``info`` (message, converged, n_eval,
@@ -325,8 +336,11 @@ def train(
     ty0 = _theta0(theta_init if theta_y_init is None else theta_y_init, "theta_y_init", theta3_max)
     N, dz = Z0.shape
     t_start = time.perf_counter()
+    if parallel is None:
+        parallel = (os.cpu_count() or 1) >= 2
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="usdretarget-train") if parallel else None
     f = _Energy(GPData.from_data(Xn_all), GPData.from_data(Yn_all), x_rows, y_rows, N, dz,
-                None if prior is None else prior.L)
+                None if prior is None else prior.L, executor=pool)
     lo = np.minimum(_LOG_THETA_MIN, np.log(theta3_max))
     hi = np.minimum(_LOG_THETA_MAX, [np.inf, np.inf, np.log(theta3_max)])
     theta_bounds = [(float(a), float(b) if np.isfinite(b) else None) for a, b in zip(lo, hi)]
@@ -339,7 +353,7 @@ def train(
         if callback is not None and callback(len(history), history[-1]) is True:
             raise StopIteration
 
-    with threadpool_limits(limits=1):
+    with threadpool_limits(limits=1), (pool if pool is not None else nullcontext()):
         E0 = f(p0)[0]
         if not np.isfinite(E0):
             raise ValueError("Z0 / theta_init give a non-finite training energy (kernel matrix not positive definite)")
@@ -361,6 +375,7 @@ def train(
         "prior": float(ep),
         "supervised": prior is None,
         "theta3_max": float(theta3_max),
+        "parallel": bool(parallel),
     }
     return SharedGPLVM(
         Z=Z.copy(), n_labeled=l, n_x=m, n_y=n, x_rows=x_rows, y_rows=y_rows, X=Xn_all, Y=Yn_all,
