@@ -35,6 +35,7 @@ __all__ = [
     "filter_names",
     "parse_attribute_spec",
     "stage_label",
+    "resolve_animation",
 ]
 
 _log = logging.getLogger("usdretarget.usd.rigs")
@@ -332,6 +333,14 @@ def _resolve_animation(stage: Usd.Stage, path) -> Usd.Prim | None:
     return anim if anim else None
 
 
+def resolve_animation(stage: Usd.Stage, path) -> Usd.Prim | None:
+    """The SkelAnimation at ``path`` or bound to it (Skeleton, SkelRoot or skinned mesh); None when unbound.
+
+    InputError when the prim is missing or holds several Skeletons.
+    """
+    return _resolve_animation(stage, path)
+
+
 def _find_skeleton(stage: Usd.Stage, prim: Usd.Prim) -> Usd.Prim:
     if prim.IsA(UsdSkel.Skeleton):
         return prim
@@ -510,6 +519,14 @@ def write_parameters(
                 f"{where}: parameters {unknown} are neither blend shapes of {anim_path} nor given in specs"
             )
         cols = [(index[n], track.names.index(n)) for n in driven]
+        if weights_attr is not None and len(times):
+            written = set(times)
+            hidden = [s for s in weights_attr.GetTimeSamples() if times[0] <= s <= times[-1] and s not in written]
+            if hidden:
+                _log.warning(
+                    "%s: %s.blendShapeWeights has %d input samples between the written times (e.g. %g); the "
+                    "written samples hide them", where, anim_path, len(hidden), hidden[0],
+                )
         writes.append((anim_path.AppendProperty("blendShapeWeights"), Sdf.ValueTypeNames.FloatArray,
                        cols, len(names), weights_attr))
     elif driven:
