@@ -1,0 +1,18 @@
+"""The built-in node types of usdretarget (package ``usdretarget_nodes``), registered through the
+``usdretarget.nodes`` entry point ``builtin = usdretarget_nodes`` exactly like a third-party plugin.
+
+One node per step, each a thin adapter over ``usdretarget.model`` / ``usdretarget.usd``:
+ReadMarkers -> StabilizeHead -> ReadCharacterParameters -> ReadCorrespondences -> Normalize -> BuildLLEPrior ->
+AlignInit -> TrainSGPLVM -> SourceMap -> TargetMap -> WriteAnimation (and CompletePose).
+"""
+
+from usdretarget_nodes.learn import AlignInit, BuildLLEPrior, Normalize, TrainSGPLVM
+from usdretarget_nodes.mapping import CompletePose, SourceMap, TargetMap, WriteAnimation
+from usdretarget_nodes.scene import ReadCharacterParameters, ReadCorrespondences, ReadMarkers, StabilizeHead
+
+NODE_TYPES = (
+    ReadMarkers, StabilizeHead, ReadCharacterParameters, ReadCorrespondences, Normalize, BuildLLEPrior, AlignInit,
+    TrainSGPLVM, SourceMap, TargetMap, CompletePose, WriteAnimation,
+)
+
+__all__ = [cls.__name__ for cls in NODE_TYPES] + ["NODE_TYPES"]

@@ -81,7 +81,8 @@ def _base_key(graph: nx.DiGraph, path: str, keys: dict[str, str]) -> dict[str, A
 
 
 def _defaults(cls) -> dict[str, Any]:
-    return {p.name: p.default for p in cls.inputs if p.default is not None}
+    """Every input's default (None for optional inputs without one, e.g. an unconnected optional port)."""
+    return {p.name: p.default for p in cls.inputs}
 
 
 def evaluate(graph: nx.DiGraph, ctx: EvalContext, *, targets: list[str] | None = None) -> EvalResult:
@@ -155,6 +156,7 @@ def evaluate(graph: nx.DiGraph, ctx: EvalContext, *, targets: list[str] | None =
             results[path] = out
             base["content"] = digest(out)
         keys[path] = sha256_json(base)
+        data["node"].key = keys[path]
         if data["cls"].reads_scene:
             ctx.cache[keys[path]] = results[path]
 

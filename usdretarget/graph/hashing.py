@@ -59,6 +59,8 @@ def _feed(h: "hashlib._Hash", value: Any, depth: int = 0) -> None:
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         h.update(f"dc{type(value).__qualname__}".encode())
         for f in dataclasses.fields(value):
+            if not f.compare:  # e.g. the file a value was read from: not part of its content
+                continue
             h.update(f.name.encode())
             _feed(h, getattr(value, f.name), depth + 1)
         return

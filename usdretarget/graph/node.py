@@ -24,7 +24,8 @@ class Node:
     - ``writes_output``: :meth:`write` is called on every run (also when ``compute`` came from the cache) to
       author results into the run's output layer.
 
-    One instance is made per graph node; ``prim_path`` is the node prim, for error messages.
+    One instance is made per graph node; ``prim_path`` is the node prim, for error messages; ``key`` its cache key
+    (sha256 hex) during evaluation.
     """
 
     type_name: ClassVar[str] = ""
@@ -37,6 +38,7 @@ class Node:
 
     def __init__(self, prim_path: str = "") -> None:
         self.prim_path = prim_path
+        self.key = ""  # the cache key, set by the engine before lookup/compute/write
 
     # -- ports -----------------------------------------------------------------------------------------------
     @classmethod

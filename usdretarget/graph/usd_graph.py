@@ -162,7 +162,7 @@ def author_node(
             node, out = src.split(".", 1)
             src = f"{prim.GetPath().GetParentPath()}/{node}.{OUTPUTS}{out}"
         value_type = _usd_type(port.type) if is_literal(port.type) else Sdf.ValueTypeNames.Token
-        prim.CreateAttribute(INPUTS + name, value_type).AddConnection(Sdf.Path(src))
+        prim.CreateAttribute(INPUTS + name, value_type).SetConnections([Sdf.Path(src)])
     for name, targets in (rels or {}).items():
         port = cls.input_port(name)
         if port is None or port.type != REL:

@@ -37,7 +37,7 @@ SHOT_NAME = "shot"
 GRAPH_PATH = "/Graph"
 MARKERS_PATH = "/Actor/Markers"
 CHARACTER_ANIM = "/Character/Anim"
-MODEL_FILE = "shot_model.usda"
+MODEL_FILE = "shot_model.usdc"
 
 
 def default_dir() -> Path:

@@ -1,0 +1,108 @@
+"""Training arrays from correspondences: labels and unlabelled ranges, against an upstream marker set."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from usdretarget.errors import InputError
+from usdretarget_nodes.types import CharacterSpec, TrainingData, coordinate_names
+
+log = logging.getLogger("usdretarget.nodes.gather")
+
+
+def _rows_at(times: np.ndarray, wanted, where: str, what: str) -> np.ndarray:
+    idx = np.searchsorted(times, wanted)
+    idx = np.clip(idx, 0, times.size - 1)
+    lower = np.clip(idx - 1, 0, times.size - 1)
+    idx = np.where(np.abs(times[lower] - wanted) < np.abs(times[idx] - wanted), lower, idx)
+    off = np.abs(times[idx] - np.asarray(wanted, dtype=float)) > 1e-6
+    if off.any():
+        k = int(np.argmax(off))
+        raise InputError(f"{where}: {what} time {np.asarray(wanted)[k]:g} is not a frame of the marker set "
+                         f"(nearest {times[idx[k]]:g})")
+    return idx
+
+
+def _subsample(rows: np.ndarray, count: int) -> np.ndarray:
+    if count <= 0 or count >= rows.size:
+        return rows
+    return rows[np.unique(np.round(np.linspace(0, rows.size - 1, count)).astype(int))]
+
+
+def gather_training(stage, correspondence_paths, markers, character: CharacterSpec, *, where: str) -> TrainingData:
+    """Labelled pairs and unlabelled candidates for one marker set (``markers``, e.g. stabilised) and character.
+
+    Labels must refer to the marker set's prim (others are skipped with a warning) and have every marker valid
+    at their source time (InputError naming the label, time and markers otherwise). Unlabelled marker frames
+    with occluded markers are left out; ``sampleCount`` > 0 keeps that many evenly spaced frames of a range.
+    """
+    from usdretarget.usd.correspondences import read_correspondences
+
+    labels, unlabeled = [], []
+    for path in correspondence_paths:
+        corr = read_correspondences(stage, path)
+        labels += list(corr.labels)
+        unlabeled += list(corr.unlabeled)
+    mine = [lab for lab in labels if lab.source_path == markers.prim_path]
+    skipped = [lab.path for lab in labels if lab.source_path != markers.prim_path]
+    if skipped:
+        log.warning("%s: %d labels refer to other sources than %s and are skipped: %s", where, len(skipped),
+                    markers.prim_path, ", ".join(skipped[:5]))
+    if not mine:
+        raise InputError(f"{where}.inputs:correspondences: no RetargetLabel refers to the marker set "
+                         f"{markers.prim_path} (found {len(labels)} labels)")
+    X_all, O_all = markers.flatten()
+    rows_l = _rows_at(markers.times, [lab.source_time for lab in mine], where, "label sourceTime")
+    for lab, r in zip(mine, rows_l):
+        if not markers.valid[r].all():
+            hidden = [markers.names[k] for k in np.flatnonzero(~markers.valid[r])]
+            raise InputError(f"{lab.path}: labelled frame {markers.times[r]:g} of {markers.prim_path} has occluded "
+                             f"markers {hidden}; label another frame")
+    X_l = X_all[rows_l]
+    Y_l = np.zeros((len(mine), len(character.names)))
+    for lib in dict.fromkeys(lab.pose_animation_path for lab in mine):
+        idx = [i for i, lab in enumerate(mine) if lab.pose_animation_path == lib]
+        Y_l[idx] = character.read(stage, lib, times=[mine[i].pose_time for i in idx]).values
+
+    x_rows, y_blocks = [], []
+    for src in unlabeled:
+        if src.kind == "markers":
+            if src.source_path != markers.prim_path:
+                log.warning("%s: unlabelled source %s refers to %s, not %s: skipped", where, src.path,
+                            src.source_path, markers.prim_path)
+                continue
+            t = markers.times
+            inside = np.ones(t.size, dtype=bool)
+            if src.start_time is not None:
+                inside &= t >= src.start_time - 1e-6
+            if src.end_time is not None:
+                inside &= t <= src.end_time + 1e-6
+            complete = markers.valid.all(axis=1)
+            dropped = int((inside & ~complete).sum())
+            if dropped:
+                log.info("%s: %d frames of %s with occluded markers left out of the unlabelled data", where,
+                         dropped, src.path)
+            x_rows.append(_subsample(np.flatnonzero(inside & complete), src.sample_count))
+        else:
+            track = character.read(stage, src.source_path)
+            keep = np.ones(track.times.size, dtype=bool)
+            if src.start_time is not None:
+                keep &= track.times >= src.start_time - 1e-6
+            if src.end_time is not None:
+                keep &= track.times <= src.end_time + 1e-6
+            rows = _subsample(np.flatnonzero(keep), src.sample_count)
+            y_blocks.append(track.values[rows])
+    xr = np.concatenate(x_rows) if x_rows else np.zeros(0, dtype=int)
+    X_u = X_all[xr] if xr.size else np.zeros((0, X_all.shape[1]))
+    Y_u = np.vstack(y_blocks) if y_blocks else np.zeros((0, len(character.names)))
+    label_set = {int(r) for r in rows_l}
+    lix = np.array([i for i, r in enumerate(xr) if int(r) in label_set], dtype=np.intp)
+    return TrainingData(
+        X_l=X_l, Y_l=Y_l, X_u=X_u, Y_u=Y_u,
+        source_names=coordinate_names(markers.names), target_names=character.names, marker_names=markers.names,
+        labeled_index_x=lix if lix.size else None, labeled_index_y=None,
+        label_paths=tuple(lab.path for lab in mine),
+        info={"unlabeled_rows": xr},
+    )

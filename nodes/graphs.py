@@ -1,0 +1,40 @@
+"""Author the standard retarget graph (one node per step) on a stage."""
+
+from __future__ import annotations
+
+from usdretarget.graph.usd_graph import author_graph, author_node
+import usdretarget_nodes as N
+
+
+def author_default_graph(stage, path: str = "/Graph", *, markers: str, correspondences: str, character: str,
+                         extra_parameters=(), model_path: str = "./model.usda", random_state: int = 0,
+                         latent_dim: int = 8, n_neighbors: int = 8, n_unlabeled: int = 100, max_iter: int = 250,
+                         mode: str = "online", per_column_y: bool = True):
+    """Define ``path`` as a RetargetGraph from markers to the character's animation; returns the graph prim."""
+    graph = author_graph(stage, path)
+    p = f"{path}/"
+    author_node(stage, p + "ReadMarkers", N.ReadMarkers, rels={"markers": markers})
+    author_node(stage, p + "Stabilize", N.StabilizeHead, connect={"markers": "ReadMarkers.markers"})
+    author_node(stage, p + "Character", N.ReadCharacterParameters, rels={"animation": character},
+                values={"extraParameters": list(extra_parameters)})
+    author_node(stage, p + "Correspondences", N.ReadCorrespondences, rels={"correspondences": correspondences},
+                connect={"markers": "Stabilize.markers", "character": "Character.character"})
+    author_node(stage, p + "Normalize", N.Normalize, connect={"training": "Correspondences.training"},
+                values={"perColumnY": per_column_y})
+    author_node(stage, p + "Prior", N.BuildLLEPrior, connect={"normalized": "Normalize.normalized"},
+                values={"nNeighbors": n_neighbors, "nUnlabeled": n_unlabeled, "randomState": random_state})
+    author_node(stage, p + "Align", N.AlignInit, connect={"prior": "Prior.prior"},
+                values={"latentDim": latent_dim, "randomState": random_state})
+    author_node(stage, p + "Train", N.TrainSGPLVM,
+                connect={"selection": "Prior.selection", "prior": "Prior.prior", "latents": "Align.latents",
+                         "normalizerX": "Normalize.normalizerX", "normalizerY": "Normalize.normalizerY"},
+                values={"maxIter": max_iter, "modelPath": model_path, "nNeighbors": n_neighbors,
+                        "nUnlabeled": n_unlabeled, "randomState": random_state})
+    author_node(stage, p + "SourceMap", N.SourceMap,
+                connect={"model": "Train.model", "markers": "Stabilize.markers", "transforms": "Stabilize.transforms"},
+                values={"mode": mode})
+    author_node(stage, p + "TargetMap", N.TargetMap, connect={"model": "Train.model", "latents": "SourceMap.latents"})
+    author_node(stage, p + "WriteAnimation", N.WriteAnimation,
+                connect={"animation": "TargetMap.animation", "character": "Character.character",
+                         "variance": "TargetMap.variance", "stddev": "TargetMap.stddev"})
+    return graph

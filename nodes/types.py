@@ -1,0 +1,87 @@
+"""Values that travel between the built-in nodes (rows are frames/poses, markers in METERS)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class CharacterSpec:
+    """The character's parameters: ``names`` = blend shapes then ``extras`` (float attributes on each
+    SkelAnimation prim, e.g. a jaw rotation in degrees); ``anim_path`` the animation the output drives."""
+
+    anim_path: str
+    blend_shapes: tuple[str, ...]
+    extras: tuple[str, ...] = ()
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return self.blend_shapes + self.extras
+
+    def specs(self, anim_path: str | None = None) -> dict[str, str]:
+        """{extra parameter: "/Anim.attr"} on ``anim_path`` (default: the output animation)."""
+        anim = anim_path or self.anim_path
+        return {name: f"{anim}.{name}" for name in self.extras}
+
+    def read(self, stage, anim_path: str, times=None):
+        """A ParameterTrack (columns ``names``) of the SkelAnimation at ``anim_path`` at stage time codes
+        ``times`` (default: its time samples)."""
+        from usdretarget.usd.rigs import ParameterTrack, read_parameters
+
+        shapes = read_parameters(stage, anim_path, times=times).select(self.blend_shapes)
+        if not self.extras:
+            return shapes
+        extra = read_parameters(stage, self.specs(anim_path), times=shapes.times)
+        return ParameterTrack(self.names, np.hstack([shapes.values, extra.values]), shapes.times,
+                              (shapes.sources or ()) + (extra.sources or ()))
+
+
+@dataclass
+class TrainingData:
+    """Training arrays (scene-independent units: markers in meters, parameters in their own units).
+
+    X_l (l, dx), Y_l (l, dy) labelled pairs; X_u (m0, dx) candidate unlabelled source frames in temporal order;
+    Y_u (n0, dy) candidate unlabelled poses; labeled_index_x: rows of X_u that are labelled frames (left out of the
+    unlabelled draw with their neighbours); source_names (dx,) ``marker.x|y|z``; target_names (dy,).
+    """
+
+    X_l: np.ndarray
+    Y_l: np.ndarray
+    X_u: np.ndarray
+    Y_u: np.ndarray
+    source_names: tuple[str, ...]
+    target_names: tuple[str, ...]
+    marker_names: tuple[str, ...]
+    labeled_index_x: np.ndarray | None = None
+    labeled_index_y: np.ndarray | None = None
+    label_paths: tuple[str, ...] = ()
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class NormalizedData:
+    """Both spaces normalised over their pools ``[labelled; unlabelled candidates]`` (active columns only)."""
+
+    Xn_pool: np.ndarray
+    Yn_pool: np.ndarray
+    n_labeled: int
+    labeled_index_x: np.ndarray | None
+    labeled_index_y: np.ndarray | None
+
+
+@dataclass
+class Selection:
+    """The training rows chosen: Xn_all = [Xn_l; Xn_u[ix]], Yn_all = [Yn_l; Yn_u[iy]]."""
+
+    Xn_all: np.ndarray
+    Yn_all: np.ndarray
+    n_labeled: int
+    index_x: np.ndarray
+    index_y: np.ndarray
+
+
+def coordinate_names(markers) -> tuple[str, ...]:
+    """``name.x``, ``name.y``, ``name.z`` per marker (the X[t, 3m + c] column order)."""
+    return tuple(f"{n}.{c}" for n in markers for c in "xyz")
