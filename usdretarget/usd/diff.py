@@ -177,20 +177,20 @@ def values_equal(a, b, *, rtol: float = 1e-6, atol: float = 1e-9) -> tuple[bool,
 
 
 # -------------------------------------------------------------------------------------------- inputs
-def _as_layer(item, composed: bool, label: str) -> Sdf.Layer:
+def _as_layer(item, composed: bool) -> Sdf.Layer:
     if composed:
         if isinstance(item, Usd.Stage):
             stage = item
         elif isinstance(item, Sdf.Layer):
             stage = Usd.Stage.Open(item)
         else:
-            stage = open_stage(item, what=f"USD stage ({label})")
+            stage = open_stage(item, what="USD stage")
         return stage.Flatten(False)
     if isinstance(item, Usd.Stage):
         return item.GetRootLayer()
     if isinstance(item, Sdf.Layer):
         return item
-    return open_layer(item, what=f"USD layer ({label})")
+    return open_layer(item, what="USD layer")
 
 
 def _prim_specs(layer: Sdf.Layer) -> dict[str, Sdf.PrimSpec]:
@@ -411,8 +411,8 @@ def diff_layers(a, b, *, rtol: float = 1e-6, atol: float = 1e-9, composed: bool 
     """
     if not (math.isfinite(rtol) and rtol >= 0 and math.isfinite(atol) and atol >= 0):
         raise ValueError(f"rtol/atol: expected finite non-negative tolerances, got rtol={rtol}, atol={atol}")
-    la = _as_layer(a, composed, "a")
-    lb = _as_layer(b, composed, "b")
+    la = _as_layer(a, composed)
+    lb = _as_layer(b, composed)
     differ = _Differ(la, lb, float(rtol), float(atol), tuple(ignore_keys))
     differ.layer_metadata()
     differ.prims()
