@@ -52,6 +52,7 @@ def test_roundtrip_meters_per_unit_0p1(tmp_path):
     assert "nan" not in (tmp_path / "mocap.usda").read_text().lower()
     prim = stage.GetPrimAtPath("/Mocap/Markers")
     assert prim.HasAPI("MocapMarkersAPI") and prim.IsA(UsdGeom.Points)
+    assert prim in list(stage.Traverse())  # ancestors are defined, so default traversal finds it
     assert UsdGeom.PrimvarsAPI(prim).GetPrimvar("mocap:valid").GetInterpolation() == UsdGeom.Tokens.vertex
 
 

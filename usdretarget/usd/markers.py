@@ -387,10 +387,13 @@ def write_markers(layer: Sdf.Layer, prim_path, marker_set: MarkerSet, *, meters_
     pts = np.where(valid[..., None], ms.points, 0.0)
     pts = (_fill_invalid(pts, valid) / mpu).astype(np.float32)
     path = Sdf.Path(str(prim_path))
+    new_ancestors = [p for p in path.GetParentPath().GetPrefixes() if not layer.GetPrimAtPath(p)]
     with Sdf.ChangeBlock():
         spec = Sdf.CreatePrimInLayer(layer, path)
         spec.specifier = Sdf.SpecifierDef
         spec.typeName = "Points"
+        for ancestor in new_ancestors:  # typeless defs: defined (traversable) without imposing a type
+            layer.GetPrimAtPath(ancestor).specifier = Sdf.SpecifierDef
         spec.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=["MocapMarkersAPI"]))
         for name, type_name, value in (
             (NAMES_ATTR, Sdf.ValueTypeNames.TokenArray, Vt.TokenArray(list(ms.names))),
