@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._validation import check_mask, check_matrix, check_positive_int, check_random_state, check_same_rows
+from ._validation import check_array, check_mask, check_matrix, check_positive_int, check_random_state, check_same_rows
 from .align import align_init
 from .lle import build_lle_prior, select_unlabeled
 from .normalize import Normalizer, normalize
@@ -327,6 +327,12 @@ class Retargeter:
         s = self._settings()  # mapping options are read at call time (they do not change the trained model)
         self._resolve_noise(s)
         Xn, Oa = self._source_frames(X, observed)
+        if times is not None:
+            times = check_array(times, "times", ndim=1)
+            if times.shape[0] != Xn.shape[0]:
+                raise ValueError(f"times must have one entry per frame of X ({Xn.shape[0]}), got {times.shape[0]}")
+            if np.any(np.diff(times) <= 0):
+                raise ValueError("times must be strictly increasing (seconds)")
         return _map_source(
             self.model_, Xn, Oa, times_s=times, mode=s["mode"], sigma_c=self.sigma_c_, sigma_t=self.sigma_t_,
             frame_rate=s["frame_rate"],
