@@ -7,7 +7,6 @@ import os
 import subprocess
 import sys
 
-import pytest
 from pxr import Sdf, Vt
 
 from usdretarget.cli import main

@@ -352,7 +352,7 @@ class _Differ:
                 vb = self.lb.QueryTimeSample(spath, tb[j])
                 ok, detail = self.eq(va, vb)
                 if not ok:
-                    self.add(path, "sample-value", va, vb, f"value {detail}", ta[i])
+                    self.add(path, "sample-value", va, vb, detail, ta[i])
                 i += 1
                 j += 1
 
