@@ -27,6 +27,7 @@ def test_recovers_a_shared_1d_parameter():
     assert Z.shape == (prior.n_latent, 2)
     assert abs(spearmanr(Z[:, 0], t)[0]) > 0.99  # both spaces' points ordered along the true parameter
     assert np.allclose(Z.mean(axis=0), 0, atol=1e-10) and np.allclose(Z.std(axis=0), 1)
+    assert np.allclose(align_init(prior, 2, scale=0.25), 0.25 * Z)
 
 
 def test_recovers_a_shared_2d_parameter():
@@ -91,5 +92,7 @@ def test_connected_prior_passes_and_arguments_checked():
         align_init(prior, 0)
     with pytest.raises(ValueError, match="needs at least"):
         align_init(prior, prior.n_latent)
+    with pytest.raises(ValueError, match="scale"):
+        align_init(prior, 2, scale=0.0)
     with pytest.raises(ValueError, match="prior must be an LLEPrior"):
         align_init(np.eye(3), 2)

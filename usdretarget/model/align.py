@@ -76,18 +76,23 @@ def check_connected(prior: LLEPrior) -> int:
     return int(n_comp)
 
 
-def align_init(prior: LLEPrior, latent_dim: int = 8, *, random_state=None) -> np.ndarray:
+def align_init(prior: LLEPrior, latent_dim: int = 8, *, scale: float = 1.0, random_state=None) -> np.ndarray:
     """Initial latents Z0 (N, dz) from the alignment matrix of ``prior``.
 
     The dz+1 eigenvectors of H with the smallest eigenvalues are computed (dense ``eigh`` for N <= DENSE_MAX,
     shift-invert ``eigsh`` above), the constant direction is projected out, and a Rayleigh-Ritz step in the
-    remaining dz-dimensional subspace orders the columns by eigenvalue.  Columns have zero mean and unit
-    variance; the sign of each is fixed so that its largest-magnitude entry is positive (deterministic).
-    random_state seeds the start vector of the sparse solver only.
+    remaining dz-dimensional subspace orders the columns by eigenvalue.  Columns have zero mean and standard
+    deviation ``scale`` [C: 1, unit variance]; the sign of each is fixed so that its largest-magnitude entry is
+    positive (deterministic).  random_state seeds the start vector of the sparse solver only.
+
+    On the facedata protocol a smaller start (scale 0.25–0.5) reached a lower training energy within the default
+    iteration budget (the trained latents end near std 0.2–0.4) and a similar or slightly lower error.
     """
     if not isinstance(prior, LLEPrior):
         raise ValueError(f"prior must be an LLEPrior, got {type(prior).__name__}")
     dz = check_positive_int(latent_dim, "latent_dim")
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValueError(f"scale must be finite and > 0, got {scale!r}")
     N = prior.n_latent
     if N < dz + 2:
         raise ValueError(f"latent_dim={dz} needs at least {dz + 2} latent points, the prior has {N}")
@@ -109,7 +114,7 @@ def align_init(prior: LLEPrior, latent_dim: int = 8, *, random_state=None) -> np
     Z -= Z.mean(axis=0, keepdims=True)
     std = Z.std(axis=0)
     std[std == 0] = 1.0
-    Z /= std
+    Z *= float(scale) / std
     big = np.argmax(np.abs(Z), axis=0)
     Z *= np.sign(Z[big, np.arange(dz)])
     log.debug("alignment eigenvalues %s", w)
