@@ -249,12 +249,12 @@ def test_retargeter_round_trip_gives_identical_predictions(tmp_path):
     Y = np.tanh(latent @ rng.standard_normal((2, 4)))
     lab = np.arange(0, 60, 6)
     r = Retargeter(latent_dim=2, n_neighbors=4, n_unlabeled=20, max_iter=30, random_state=0)
-    r.fit(X[lab], Y[lab], X_unlabeled=X, Y_unlabeled=None)
-    path = save_retargeter(tmp_path / "model.usdc", r, input_hash=input_hash_of(X, Y), meters_per_unit=0.01,
-                           source_names=[f"m{i}" for i in range(3)], target_names=list("abcd"))
+    r.fit(X[lab], Y[lab], X_unlabeled=X, Y_unlabeled=None, target_names=list("abcd"))
+    path = save_retargeter(tmp_path / "model.usdc", r, input_hash=input_hash_of(X, Y), meters_per_unit=0.01)
     loaded, meta = load_retargeter(path, meters_per_unit=0.01, return_metadata=True)
     X_test = X + 0.001
     np.testing.assert_array_equal(loaded.predict(X_test), r.predict(X_test))
-    assert meta.target_names == ("a", "b", "c", "d")
+    assert meta.target_names == ("a", "b", "c", "d") and meta.source_names == ()
+    np.testing.assert_array_equal(loaded.map_target(loaded.map_source(X_test)[0]), r.map_target(r.map_source(X_test)[0]))
     with pytest.raises(InputError, match="metersPerUnit"):
         load_retargeter(path, meters_per_unit=1.0)

@@ -448,10 +448,12 @@ def read_model_layer(path: str | os.PathLike, *, prim_path: str | None = None) -
 
 # ------------------------------------------------------------------------------------ retargeter glue
 def save_retargeter(path, retargeter, *, input_hash: str, meters_per_unit: float, **kwargs) -> Path:
-    """``write_model_layer(path, retargeter.to_arrays(), ...)``; names default to the fitted ones if present."""
+    """``write_model_layer(path, retargeter.to_arrays(), ...)``; the names default to the column names the
+    Retargeter was fitted with (``normalizer_x_.names`` / ``normalizer_y_.names``, empty when unnamed)."""
     arrays = retargeter.to_arrays()
-    kwargs.setdefault("source_names", getattr(retargeter, "source_names_", None))
-    kwargs.setdefault("target_names", getattr(retargeter, "target_names_", None))
+    for arg, attr in (("source_names", "normalizer_x_"), ("target_names", "normalizer_y_")):
+        if kwargs.get(arg) is None:
+            kwargs[arg] = getattr(getattr(retargeter, attr, None), "names", None)
     return write_model_layer(path, arrays, input_hash=input_hash, meters_per_unit=meters_per_unit, **kwargs)
 
 
