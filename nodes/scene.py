@@ -89,9 +89,9 @@ class ReadCharacterParameters(Node):
         if prim.IsA(UsdSkel.Animation):
             anim_path = target
         else:
-            from usdretarget.usd.rigs import _resolve_animation
+            from usdretarget.usd.rigs import resolve_animation
 
-            anim = _resolve_animation(ctx.stage, target)
+            anim = resolve_animation(ctx.stage, target)
             if anim is None:
                 raise InputError(f"{self.prim_path}.inputs:animation: {target} has no SkelAnimation bound")
             anim_path = str(anim.GetPath())

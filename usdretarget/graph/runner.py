@@ -50,6 +50,8 @@ class RunSummary:
             str(p) for p in self.info.get("files", [])]
         if outputs:
             lines.append("outputs     " + "\n            ".join(outputs))
+        if self.info.get("written"):
+            lines.append("written     " + "\n            ".join(self.info["written"]))
         return "\n".join(lines)
 
 

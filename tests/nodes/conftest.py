@@ -1,0 +1,32 @@
+"""A copy of the committed sample shot, evaluated once per module."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+SAMPLE = Path(__file__).resolve().parents[2] / "usdretarget" / "sample_stages" / "shot"
+
+
+def copy_shot(dest: Path) -> Path:
+    dest.mkdir(parents=True, exist_ok=True)
+    for f in SAMPLE.glob("*.usda"):
+        shutil.copyfile(f, dest / f.name)
+    return dest / "shot.usda"
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory):
+    """(shot path, stage, graph, result, ctx) of the sample graph evaluated without an output layer."""
+    from pxr import Usd
+
+    from usdretarget.graph import EvalContext, default_registry, evaluate, validate_graph
+    from usdretarget.graph.usd_graph import read_graph
+
+    shot = copy_shot(tmp_path_factory.mktemp("shot"))
+    stage = Usd.Stage.Open(str(shot))
+    g = validate_graph(read_graph(stage), default_registry())
+    ctx = EvalContext(stage=stage)
+    return shot, stage, g, evaluate(g, ctx), ctx
