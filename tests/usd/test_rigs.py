@@ -111,8 +111,11 @@ def test_deform_vectorised_over_frames(tmp_path):
     assert out.shape == (7, 5, 3)
     for t in range(7):
         np.testing.assert_allclose(out[t], rigs.deform(rig, W[t]))
+    np.testing.assert_allclose(rigs.deform(rig, W, vertices=[4, 0]), out[:, [4, 0]])
     with pytest.raises(InputError, match="columns"):
         rigs.deform(rig, W[:, :3])
+    with pytest.raises(InputError, match="out of range"):
+        rigs.deform(rig, W, vertices=[5])
 
 
 @pytest.mark.realdata
@@ -154,6 +157,8 @@ def test_read_parameters_named_attributes(tmp_path):
     track = rigs.read_parameters(stage, {"jaw": "/Char/Ctrl.jaw", "s1": "/Char/Ctrl.sliders[1]"})
     np.testing.assert_allclose(track.times, [1, 3])
     np.testing.assert_allclose(track.values, [[0.25, 11.0], [0.25, 13.0]])
+    single = rigs.read_parameters(stage, "/Char/Ctrl.sliders[2]", times=[3])
+    assert single.names == ("/Char/Ctrl.sliders[2]",) and single.values[0, 0] == 23.0
     with pytest.raises(InputError, match=r"/Char/Ctrl\.sliders\[7\]"):
         rigs.read_parameters(stage, ["/Char/Ctrl.sliders[7]"])
     with pytest.raises(InputError, match="/Char/Ctrl.nothing"):

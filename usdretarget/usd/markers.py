@@ -316,6 +316,13 @@ def read_markers(
                 raise InputError(f"{where}: head prim {relative_to} not found or not transformable")
             inv = np.linalg.inv(_world_matrices(stage, head, t))
             mats = np.einsum("tij,tjk->tik", mats, inv)
+        det = np.linalg.det(mats[:, :3, :3])
+        if np.any(np.abs(np.abs(det) - 1.0) > 1e-4):
+            _log.warning(
+                "%s: the transforms above %s scale its points (by up to %g); points are taken in the units of "
+                "the layer defining them: pass scale= if the transform already converts units",
+                where, prim_path, float(np.cbrt(np.abs(det)).max()),
+            )
         if not np.allclose(mats, np.eye(4)):
             points = _apply(points, mats)
             points[~valid] = 0.0

@@ -259,51 +259,51 @@ def _dense(where, target, attr, value, idx, n_points) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------------------------- deforming
-def _sub_shape_tables(rig: BlendShapeRig):
-    """Per shape: sorted sub-shape weights (implicit 0 and 1 included) and their (V*3) offsets."""
-    tables = []
-    zero = np.zeros(rig.n_points * 3)
-    for s, name in enumerate(rig.names):
-        subs = [(0.0, zero)] + [(w, o.reshape(-1)) for w, o in rig.inbetweens.get(name, [])]
-        subs.append((1.0, rig.offsets[s].reshape(-1)))
-        subs.sort(key=lambda x: x[0])
-        tables.append((np.array([w for w, _ in subs]), np.stack([o for _, o in subs])))
-    return tables
-
-
-def deform(rig: BlendShapeRig, weights) -> np.ndarray:
+def deform(rig: BlendShapeRig, weights, *, vertices=None) -> np.ndarray:
     """Deformed points: weights (S,) -> (V, 3) or (T, S) -> (T, V, 3), in rig order and rig units.
 
+    vertices: optional vertex indices (K,); only those points are computed -> (K, 3) / (T, K, 3).
     In-betweens follow UsdSkel: a shape's sub-shapes (the implicit rest at weight 0, its in-betweens,
     the primary at 1) are interpolated piecewise linearly, and extrapolated linearly from the end segments.
     """
     w = np.asarray(weights, dtype=np.float64)
     single = w.ndim == 1
     w = np.atleast_2d(w)
-    if w.shape[1] != rig.n_shapes:
-        raise InputError(f"deform: weights have {w.shape[1]} columns, rig {rig.mesh_path} has {rig.n_shapes} shapes")
+    if w.ndim != 2 or w.shape[1] != rig.n_shapes:
+        raise InputError(f"deform: weights have {w.shape[-1]} columns, rig {rig.mesh_path} has {rig.n_shapes} shapes")
     if not np.all(np.isfinite(w)):
         raise InputError("deform: weights contain NaN or inf")
-    flat = rig.neutral.reshape(-1)
-    plain = [s for s, n in enumerate(rig.names) if n not in rig.inbetweens]
-    out = np.broadcast_to(flat, (w.shape[0], flat.size)).copy()
-    if plain:
-        out += w[:, plain] @ rig.offsets[plain].reshape(len(plain), -1)
-    if rig.inbetweens:
-        tables = _sub_shape_tables(rig)
-        for s, name in enumerate(rig.names):
-            if name not in rig.inbetweens:
-                continue
-            ws, offs = tables[s]
-            x = w[:, s]
-            j = np.clip(np.searchsorted(ws, x, side="right") - 1, 0, ws.size - 2)
-            a = (x - ws[j]) / (ws[j + 1] - ws[j])
-            sub = np.zeros((x.size, ws.size))
-            rows = np.arange(x.size)
-            sub[rows, j] = 1.0 - a
-            sub[rows, j + 1] += a
-            out += sub @ offs
-    out = out.reshape(w.shape[0], rig.n_points, 3)
+    if vertices is None:
+        idx = slice(None)
+    else:
+        idx = np.asarray(vertices, dtype=np.int64).reshape(-1)
+        if idx.size and (idx.min() < -rig.n_points or idx.max() >= rig.n_points):
+            raise InputError(f"deform: vertex indices out of range for {rig.n_points} points of {rig.mesh_path}")
+    neutral = rig.neutral[idx]
+    n = neutral.shape[0]
+    out = np.broadcast_to(neutral.reshape(-1), (w.shape[0], 3 * n)).copy()
+    plain = [s for s, name in enumerate(rig.names) if name not in rig.inbetweens]
+    if len(plain) == rig.n_shapes:
+        out += w @ rig.offsets[:, idx].reshape(rig.n_shapes, -1)
+    elif plain:
+        out += w[:, plain] @ rig.offsets[plain][:, idx].reshape(len(plain), -1)
+    for s, name in enumerate(rig.names):
+        if name not in rig.inbetweens:
+            continue
+        subs = [(0.0, np.zeros(3 * n))] + [(wt, o[idx].reshape(-1)) for wt, o in rig.inbetweens[name]]
+        subs.append((1.0, rig.offsets[s][idx].reshape(-1)))
+        subs.sort(key=lambda x: x[0])
+        ws = np.array([wt for wt, _ in subs])
+        offs = np.stack([o for _, o in subs])
+        x = w[:, s]
+        j = np.clip(np.searchsorted(ws, x, side="right") - 1, 0, ws.size - 2)
+        a = (x - ws[j]) / (ws[j + 1] - ws[j])
+        sub = np.zeros((x.size, ws.size))
+        rows = np.arange(x.size)
+        sub[rows, j] = 1.0 - a
+        sub[rows, j + 1] += a
+        out += sub @ offs
+    out = out.reshape(w.shape[0], n, 3)
     return out[0] if single else out
 
 
@@ -381,7 +381,9 @@ def read_parameters(
     at the stage start time code holding the default value). include/exclude: fnmatch globs on names.
     """
     where = stage_label(stage)
-    if isinstance(source, (str, Sdf.Path)) and not Sdf.Path(str(source)).IsPropertyPath():
+    if isinstance(source, (str, Sdf.Path)) and "." in str(source).rsplit("/", 1)[-1]:
+        source = [str(source)]  # one attribute spec
+    if isinstance(source, (str, Sdf.Path)):
         anim = _resolve_animation(stage, source)
         if anim is None:
             raise InputError(f"{where}: {source} has no SkelAnimation bound (skel:animationSource)")
