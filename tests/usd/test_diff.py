@@ -262,3 +262,21 @@ def test_bad_input(tmp_path, suffix):
             diff_layers(tmp_path / "missing.usda", good, composed=composed)
     with pytest.raises(ValueError, match="rtol"):
         diff_layers(good, good, rtol=-1)
+
+
+def test_composed_asset_paths_compare_relative_to_each_root(tmp_path):
+    """Flatten anchors asset paths; copies of a shot in two folders still compare equal composed."""
+    for folder, asset in (("one", "./model.usdc"), ("two", "./model.usdc"), ("three", "./other.usdc")):
+        (tmp_path / folder).mkdir()
+        sub = Sdf.Layer.CreateNew(str(tmp_path / folder / "graph.usda"))
+        node = Sdf.PrimSpec(sub, "Graph", Sdf.SpecifierDef, "Scope")
+        Sdf.AttributeSpec(node, "inputs:modelPath", Sdf.ValueTypeNames.Asset).default = Sdf.AssetPath(asset)
+        sub.Save()
+        root = Sdf.Layer.CreateNew(str(tmp_path / folder / "shot.usda"))
+        root.subLayerPaths.append("./graph.usda")
+        root.Save()
+    one, two, three = (tmp_path / f / "shot.usda" for f in ("one", "two", "three"))
+    assert diff_layers(one, two, composed=True) == []
+    diffs = diff_layers(one, three, composed=True)
+    assert _kinds(diffs) == [("/Graph.inputs:modelPath", None, "default")]
+    assert "./model.usdc" in diffs[0].message and "./other.usdc" in diffs[0].message

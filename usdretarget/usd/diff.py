@@ -6,7 +6,9 @@ properties (presence, attribute vs relationship, value type, metadata), attribut
 relationship targets, default values and time samples (per time). Floating-point values — scalars,
 ``Gf`` vectors/matrices/quaternions and float arrays — compare with ``numpy.isclose(a, b, rtol, atol)``;
 everything else exactly. Composed stages are flattened (``UsdStage.Flatten``: composition arcs, layer
-offsets and value clips resolved into one layer) and compared as layers.
+offsets and value clips resolved into one layer) and compared as layers; asset paths that Flatten made
+absolute are compared relative to each stage's root layer folder, so two copies of a shot in different
+folders compare equal.
 
 The result is a list of :class:`Difference` in a stable order (by path, then time, then kind).
 Kinds (``a`` is the first input, ``b`` the second): ``layer-metadata``, ``sublayers``, ``prim-removed``
@@ -177,7 +179,9 @@ def values_equal(a, b, *, rtol: float = 1e-6, atol: float = 1e-9) -> tuple[bool,
 
 
 # -------------------------------------------------------------------------------------------- inputs
-def _as_layer(item, composed: bool) -> Sdf.Layer:
+def _as_layer(item, composed: bool) -> tuple[Sdf.Layer, str | None]:
+    """``(layer, anchor)``: the layer to compare and, for flattened stages, the root layer's folder (Flatten
+    anchors asset paths to absolute paths; they are compared relative to it)."""
     if composed:
         if isinstance(item, Usd.Stage):
             stage = item
@@ -185,12 +189,30 @@ def _as_layer(item, composed: bool) -> Sdf.Layer:
             stage = Usd.Stage.Open(item)
         else:
             stage = open_stage(item, what="USD stage")
-        return stage.Flatten(False)
+        root = stage.GetRootLayer()
+        anchor = os.path.dirname(root.realPath) if root.realPath else None
+        return stage.Flatten(False), anchor
     if isinstance(item, Usd.Stage):
-        return item.GetRootLayer()
+        return item.GetRootLayer(), None
     if isinstance(item, Sdf.Layer):
-        return item
-    return open_layer(item, what="USD layer")
+        return item, None
+    return open_layer(item, what="USD layer"), None
+
+
+def _relative_assets(value, anchor: str | None):
+    """Asset paths under ``anchor`` rewritten relative to it (``./x.usd``); other values unchanged."""
+    if anchor is None:
+        return value
+    if isinstance(value, Sdf.AssetPath):
+        path = value.path
+        if path and os.path.isabs(path):
+            rel = os.path.relpath(path, anchor)
+            if not rel.startswith(".."):
+                return Sdf.AssetPath("./" + rel.replace(os.sep, "/"))
+        return value
+    if isinstance(value, Sdf.AssetPathArray):
+        return [_relative_assets(v, anchor) for v in value]
+    return value
 
 
 def _prim_specs(layer: Sdf.Layer) -> dict[str, Sdf.PrimSpec]:
@@ -212,8 +234,10 @@ def _prim_specs(layer: Sdf.Layer) -> dict[str, Sdf.PrimSpec]:
 
 # --------------------------------------------------------------------------------------------- diff
 class _Differ:
-    def __init__(self, la: Sdf.Layer, lb: Sdf.Layer, rtol: float, atol: float, ignore: tuple[str, ...]):
+    def __init__(self, la: Sdf.Layer, lb: Sdf.Layer, rtol: float, atol: float, ignore: tuple[str, ...],
+                 anchors: tuple[str | None, str | None] = (None, None)):
         self.la, self.lb = la, lb
+        self.anchors = anchors
         self.rtol, self.atol = rtol, atol
         self.ignore = ignore
         self.out: list[Difference] = []
@@ -222,6 +246,7 @@ class _Differ:
         self.out.append(Difference(str(path), time, kind, a, b, message))
 
     def eq(self, a, b):
+        a, b = _relative_assets(a, self.anchors[0]), _relative_assets(b, self.anchors[1])
         return values_equal(a, b, rtol=self.rtol, atol=self.atol)
 
     def ignored(self, key: str) -> bool:
@@ -411,9 +436,9 @@ def diff_layers(a, b, *, rtol: float = 1e-6, atol: float = 1e-9, composed: bool 
     """
     if not (math.isfinite(rtol) and rtol >= 0 and math.isfinite(atol) and atol >= 0):
         raise ValueError(f"rtol/atol: expected finite non-negative tolerances, got rtol={rtol}, atol={atol}")
-    la = _as_layer(a, composed)
-    lb = _as_layer(b, composed)
-    differ = _Differ(la, lb, float(rtol), float(atol), tuple(ignore_keys))
+    la, anchor_a = _as_layer(a, composed)
+    lb, anchor_b = _as_layer(b, composed)
+    differ = _Differ(la, lb, float(rtol), float(atol), tuple(ignore_keys), (anchor_a, anchor_b))
     differ.layer_metadata()
     differ.prims()
     result = sorted(differ.out, key=Difference.sort_key)
