@@ -228,6 +228,9 @@ def test_write_errors(tmp_path):
         rigs.write_parameters(layer, stage, "/Char", rigs.ParameterTrack(("zzz",), [[1.0]], [1]))
     with pytest.raises(InputError, match="NaN"):
         rigs.write_parameters(layer, stage, "/Char", rigs.ParameterTrack(("a",), [[np.nan]], [1]))
+    with pytest.raises(InputError, match="not a float parameter"):
+        rigs.write_parameters(layer, stage, None, rigs.ParameterTrack(("j",), [[1.0]], [1]),
+                              specs={"j": "/Char/Ctrl.sliders"})
     assert not layer.GetPrimAtPath("/Char")
 
 

@@ -502,7 +502,8 @@ def write_parameters(
             values[:, j] = np.clip(values[:, j], lo, hi)
     times = [float(t) for t in track.times]
 
-    anim_path, writes = None, []  # writes: (property path, type name, index or None, column, composed attr)
+    # writes: (property path, type name, [(element index or None, track column)], array length or None, input attr)
+    anim_path, writes = None, []
     driven = [n for n in track.names if n not in specs]
     if target is not None and driven:
         anim_prim, created_names = _animation_for_write(stage, target)
@@ -548,6 +549,10 @@ def write_parameters(
             raise InputError(f"{where}: attribute {prop} not found (parameter spec)")
         if any(i is None for i, _ in entries) and len(entries) > 1:
             raise InputError(f"{where}: {prop} is named both whole and by element in specs")
+        scalar_types = (Sdf.ValueTypeNames.Float, Sdf.ValueTypeNames.Double, Sdf.ValueTypeNames.Half)
+        array_types = (Sdf.ValueTypeNames.FloatArray, Sdf.ValueTypeNames.DoubleArray, Sdf.ValueTypeNames.HalfArray)
+        if attr.GetTypeName() not in (scalar_types if entries[0][0] is None else array_types):
+            raise InputError(f"{where}: {prop} is {attr.GetTypeName()}, not a float parameter (or float array)")
         writes.append((prop, attr.GetTypeName(), entries, None, attr))
 
     # Compute every sample from the composed input first, then author them all in one change block.
