@@ -66,8 +66,8 @@ def test_gp_gradients_by_finite_differences(gp_case, wide):
 def test_wide_data_keeps_only_the_gram_matrix(gp_case):
     _, Dn, Dw, _ = gp_case
     gw, gn = GPData.from_data(Dw), GPData.from_data(Dn)
-    assert gw.D is None and gw.S.shape == (15, 15) and gw.d == 40
-    assert gn.S is None and gn.D.shape == (15, 6)
+    assert gw.F.shape == (15, 15) and gw.d == 40 and np.allclose(gw.gram, Dw @ Dw.T)
+    assert gn.F.shape == (15, 6) and gn.d == 6 and np.array_equal(gn.F, Dn)
 
 
 def _problem(l=6, m=10, n=9, dx=30, dy=4, seed=1):

@@ -9,11 +9,13 @@ white-noise kernel of :mod:`usdretarget.model.kernel`, and L = MᵀM + I the LLE
 ``prior=None`` is the supervised shared GPLVM with the plain ‖Z‖²/2 prior (L = I).
 
 Exact GP: Cholesky with jitter retries, the inverse formed from the factor (LAPACK potri), never ``inv``.
-When d > N the optimiser only ever sees the N×N matrix DDᵀ, computed once.  Gradients (ALGORITHM.md):
+When d > N the optimiser only ever sees the N×N matrix DDᵀ, computed once (as a square-root factor F, FFᵀ = DDᵀ,
+see :class:`GPData`).  Gradients (ALGORITHM.md):
 G = ∂NLL/∂K = ½(d·K⁻¹ − K⁻¹DDᵀK⁻¹), P = G∘K_f,
 ∂/∂Z = −2θ2·(diag(P𝟙)·Z − P·Z), ∂/∂log θ1 = ΣP, ∂/∂log θ2 = −θ2/2·Σ(P∘R²), ∂/∂log θ3 = −tr(G)/θ3.
 The optimiser is L-BFGS-B over [Z, log Φ_X, log Φ_Y] with log θ3 ≤ log theta3_max [C], run with BLAS limited to
-one thread (these N×N operations are ~10× slower multi-threaded on a small machine).
+one thread (these N×N operations were 10–30× slower with multi-threaded BLAS on a 2-core machine); with
+``parallel`` the Y-GP is evaluated in a second thread beside the X-GP instead.
 """
 
 from __future__ import annotations
@@ -96,31 +98,39 @@ def _inverse_from_cholesky(c: np.ndarray, *, overwrite: bool = False) -> np.ndar
 
 @dataclass
 class GPData:
-    """What the likelihood needs of a GP's data D (N, d): d and either D itself or S = DDᵀ (N, N).
+    """What the likelihood needs of a GP's data D (N, d): d, and a factor F (N, r) with F Fᵀ = D Dᵀ.
 
-    ``GPData.from_data(D)`` keeps D when d <= N (cheaper) and otherwise forms S once [R: the NLL depends on D
-    only through DDᵀ]; the optimiser never touches D again.
+    ``GPData.from_data(D)`` uses F = D when d <= N; when d > N it forms the N×N matrix DDᵀ once and keeps
+    its symmetric square-root factor (eigh, r = N) [R: the NLL depends on D only through DDᵀ], so the optimiser
+    never touches D again and every product is N×N.  ``from_gram(DDt, d)`` starts from DDᵀ directly.
     """
 
     d: int
-    D: np.ndarray | None = None
-    S: np.ndarray | None = None
+    F: np.ndarray
 
     @classmethod
     def from_data(cls, D: np.ndarray) -> "GPData":
         D = np.asarray(D, dtype=np.float64)
         N, d = D.shape
         if d > N:
-            return cls(d=d, S=D @ D.T)
-        return cls(d=d, D=np.ascontiguousarray(D))
+            return cls.from_gram(D @ D.T, d)
+        return cls(d=d, F=np.ascontiguousarray(D))
 
     @classmethod
     def from_gram(cls, DDt: np.ndarray, d: int) -> "GPData":
-        return cls(d=int(d), S=np.asarray(DDt, dtype=np.float64))
+        S = np.asarray(DDt, dtype=np.float64)
+        w, V = np.linalg.eigh(0.5 * (S + S.T))
+        F = V * np.sqrt(np.clip(w, 0.0, None))
+        return cls(d=int(d), F=np.ascontiguousarray(F))
 
     @property
     def n(self) -> int:
-        return int((self.D if self.D is not None else self.S).shape[0])
+        return int(self.F.shape[0])
+
+    @property
+    def gram(self) -> np.ndarray:
+        """D Dᵀ (N, N)."""
+        return self.F @ self.F.T
 
 
 def _nll_core(Z: np.ndarray, theta: np.ndarray, data: GPData, want_grad: bool = True):
@@ -144,14 +154,9 @@ def _nll_core(Z: np.ndarray, theta: np.ndarray, data: GPData, want_grad: bool = 
     logdet = 2.0 * float(np.sum(np.log(c[diag])))
     Kinv = _inverse_from_cholesky(c, overwrite=True)
     d = data.d
-    if data.S is not None:
-        KiS = Kinv @ data.S
-        quad = float(np.trace(KiS))
-        aaT = KiS @ Kinv if want_grad else None
-    else:
-        alpha = Kinv @ data.D
-        quad = float(np.vdot(alpha, data.D))
-        aaT = alpha @ alpha.T if want_grad else None
+    alpha = Kinv @ data.F  # K⁻¹F: ααᵀ = K⁻¹DDᵀK⁻¹
+    quad = float(np.vdot(alpha, data.F))  # tr(K⁻¹DDᵀ)
+    aaT = alpha @ alpha.T if want_grad else None  # symmetric rank-r update (syrk)
     nll = 0.5 * d * logdet + 0.5 * quad
     if not want_grad:
         return nll, None, None
