@@ -145,6 +145,8 @@ def test_write_refuses_user_file_and_bad_arguments(tmp_path):
         _write(tmp_path / "m.usdc", source_names="abc")
     with pytest.raises(ValueError, match="path"):
         _write(tmp_path / "m.npz")
+    with pytest.raises(InputError, match="user.usda/m.usdc: cannot write the model layer"):
+        _write(user / "m.usdc")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["user.usda"]
 
 

@@ -182,7 +182,7 @@ def test_failed_export_leaves_previous_outputs_and_no_temp_files(tmp_path, monke
         real_export(layer, temp)
 
     monkeypatch.setattr(output_mod, "_export", failing_export)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(InputError, match="cannot write the output layers .*disk full.*nothing written"):
         with OutputLayers(shot) as out:
             _write_weights(out.layer, [5.0], "/World/Second")
             out.commit()
@@ -272,3 +272,12 @@ def test_provenance_values(tmp_path):
     assert list(data["usdretarget:weights"]) == [0.5, 1.0]
     assert data["usdretarget:flag"] is False
     assert data["usdretarget:shot"] == "shot.usda"
+
+
+def test_unwritable_out_dir_is_input_error(tmp_path):
+    shot = _make_shot(tmp_path / "shot")
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with OutputLayers(shot, out_dir=blocker / "out") as out:
+        with pytest.raises(InputError, match="file/out: cannot create the output folder"):
+            out.commit()

@@ -333,8 +333,11 @@ def write_model_layer(
             if shape is not None:
                 _uniform(prim, _DATA + name + ":shape", Sdf.ValueTypeNames.Int64Array,
                          Vt.Int64Array([int(s) for s in shape]))
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    (written,) = atomic_export([(layer, dest)])
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        (written,) = atomic_export([(layer, dest)])
+    except OSError as exc:
+        raise InputError(f"{dest}: cannot write the model layer ({exc})") from None
     _log.info("wrote model layer %s (%d entries)", written, len(encoded))
     return written
 

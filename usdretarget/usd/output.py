@@ -380,13 +380,18 @@ class OutputLayers:
     def commit(self, provenance: Mapping | None = None) -> tuple[Path, Path]:
         """Write the generated layer and the root layer (atomically); returns ``(generated, root)`` paths.
 
+        An output folder that cannot be created or written raises InputError naming it (nothing written).
+
         ``provenance``: plain values (str, bool, int, float, paths, lists, dicts) stored in both layers'
         ``customLayerData`` under ``usdretarget:<key>`` — for example ``graph`` (prim path),
         ``nodeHashes`` ({node path: hash}), ``inputs`` (file paths, stored relative to the output folder).
         """
         if self._closed:
             raise RuntimeError("OutputLayers was discarded or already committed")
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{self.out_dir}: cannot create the output folder ({exc})") from None
         for dest in (self.generated_path, self.root_path):
             self._check_overwritable(dest)
         data = self._provenance(provenance)
@@ -408,7 +413,10 @@ class OutputLayers:
                 f"usdretarget output: {self.generated_path.name} sublayered over {self.shot_path.name}. "
                 "Open this layer to see the retargeted shot; the shot's own layers are unchanged."
             )
-        paths = atomic_export([(self.layer, self.generated_path), (root, self.root_path)])
+        try:
+            paths = atomic_export([(self.layer, self.generated_path), (root, self.root_path)])
+        except OSError as exc:
+            raise InputError(f"{self.out_dir}: cannot write the output layers ({exc}); nothing written") from None
         self._committed = True
         self.discard()
         _log.info("wrote %s and %s", paths[0], paths[1])
