@@ -4,8 +4,8 @@ import pytest
 
 from usdretarget.errors import ExecutionError, InputError
 from usdretarget.graph import EvalContext, evaluate, graph_from_spec, validate_graph
-from tests.graph import nodetypes
-from tests.graph.nodetypes import CALLS, Train, registry
+import graph_nodetypes as nodetypes
+from graph_nodetypes import CALLS, Train, registry
 
 
 def build(gain=1.0, iters=10, value=2.0):

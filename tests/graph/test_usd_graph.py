@@ -9,8 +9,8 @@ from pxr import Sdf, Usd
 from usdretarget.errors import InputError
 from usdretarget.graph import EvalContext, evaluate, validate_graph
 from usdretarget.graph.usd_graph import author_graph, author_node, find_graphs, read_graph
-from tests.graph import nodetypes
-from tests.graph.nodetypes import CALLS, registry
+import graph_nodetypes as nodetypes
+from graph_nodetypes import CALLS, registry
 
 SHOT = textwrap.dedent('''\
     #usda 1.0

@@ -4,7 +4,7 @@ import pytest
 
 from usdretarget.errors import InputError
 from usdretarget.graph import GraphError, graph_from_spec, validate_graph
-from tests.graph.nodetypes import registry
+from graph_nodetypes import registry
 
 
 def check(spec, *fragments):

@@ -17,6 +17,12 @@ def copy_shot(dest: Path) -> Path:
     return dest / "shot.usda"
 
 
+@pytest.fixture(scope="session")
+def sample_copier():
+    """A function copying the sample shot into a folder; returns its shot.usda."""
+    return copy_shot
+
+
 @pytest.fixture(scope="module")
 def evaluated(tmp_path_factory):
     """(shot path, stage, graph, result, ctx) of the sample graph evaluated without an output layer."""

@@ -9,7 +9,6 @@ from pxr import Sdf, Usd
 from usdretarget.errors import InputError
 from usdretarget.graph import EvalContext, default_registry, evaluate, validate_graph
 from usdretarget.graph.usd_graph import read_graph
-from tests.nodes.conftest import copy_shot
 
 
 def run(stage, cache=None):
@@ -18,8 +17,8 @@ def run(stage, cache=None):
 
 
 @pytest.fixture(scope="module")
-def shot(tmp_path_factory):
-    return copy_shot(tmp_path_factory.mktemp("rerun"))
+def shot(tmp_path_factory, sample_copier):
+    return sample_copier(tmp_path_factory.mktemp("rerun"))
 
 
 def test_mapping_edit_reuses_training_in_memory(shot):
@@ -71,17 +70,17 @@ def test_missing_scene_prim_is_input_error(shot):
 
 
 def test_sample_shot_regenerates_identically(tmp_path):
-    from usdretarget.samples.shot import default_dir, generate
+    from usdretarget.sample_stages.generate import default_dir, generate
 
     generate(tmp_path)
     committed = sorted(p.name for p in default_dir().glob("*.usda"))
     assert committed == sorted(p.name for p in tmp_path.glob("*.usda"))
     for name in committed:
         assert filecmp.cmp(default_dir() / name, tmp_path / name, shallow=False), f"{name} differs: regenerate " \
-            "with `python -m usdretarget.samples` and commit"
+            "with `python -m usdretarget.sample_stages.generate` and commit"
 
 
 def test_sample_shot_is_small():
-    from usdretarget.samples.shot import default_dir
+    from usdretarget.sample_stages.generate import default_dir
 
     assert sum(p.stat().st_size for p in Path(default_dir()).iterdir()) < 1_000_000

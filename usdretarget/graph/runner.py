@@ -64,7 +64,8 @@ def open_shot(shot: str | os.PathLike, graph: str | None = None):
     from usdretarget.usd.output import open_layer, open_stage
 
     stage = open_stage(shot, what="shot")
-    if graph and not graph.startswith("/"):
+    if graph and (not graph.startswith("/") or Path(graph).suffix in (".usd", ".usda", ".usdc")
+                  or Path(graph).is_file()):
         graph_file = Path(graph)
         layer = open_layer(graph_file, what="graph layer")
         stage.GetSessionLayer().subLayerPaths.append(str(graph_file.resolve()))

@@ -1,7 +1,7 @@
 """Generate the sample shot: an actor's facial mocap, a different character, labels, unlabelled ranges,
 existing animation and the retarget graph, as small readable ``.usda`` layers.
 
-``python -m usdretarget.samples [DIR]`` writes them into DIR (default: the package's ``sample_stages/shot``).
+``python -m usdretarget.sample_stages.generate [DIR]`` writes them into DIR (default: the package's ``sample_stages/shot``).
 Deterministic: the same code writes byte-identical files (a test checks the committed ones).
 
 Layers (root first)::
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-from usdretarget.samples import face
+from usdretarget.sample_stages import face
 
 N_FRAMES = 200
 FPS = 24.0
@@ -42,7 +42,7 @@ MODEL_FILE = "shot_model.usdc"
 
 def default_dir() -> Path:
     """The package folder holding the committed sample shot."""
-    return Path(__file__).resolve().parents[1] / "sample_stages" / SHOT_NAME
+    return Path(__file__).resolve().parent / SHOT_NAME
 
 
 def _new_layer(path: Path, doc: str) -> Usd.Stage:
@@ -293,3 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     path = generate(argv[0] if argv else None)
     print(path)
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,112 @@
+"""End to end: build the sample shot, run its graph through the CLI, compare with the golden layer, check the
+user layers are untouched, and deform the character with UsdSkel and with numpy at three times."""
+
+import hashlib
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pxr import Sdf, Usd, UsdSkel, Vt
+
+from usdretarget.cli import main
+
+GOLDEN = Path(__file__).resolve().parents[1] / "golden" / "demo" / "shot_retarget.usda"
+USER_LAYERS = ("shot.usda", "graph.usda", "correspondences.usda", "actor.usda", "character.usda")
+
+
+def sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def ran(tmp_path_factory):
+    from usdretarget.sample_stages.generate import generate
+
+    folder = tmp_path_factory.mktemp("e2e") / "shot"
+    shot = generate(folder)
+    before = {n: sha(folder / n) for n in USER_LAYERS}
+    code = main(["-q", "run", str(shot), "--no-progress"])
+    return folder, shot, before, code
+
+
+def test_cli_exit_code_and_outputs(ran):
+    folder, shot, _before, code = ran
+    assert code == 0
+    assert (folder / "shot_retargeted.usda").is_file() and (folder / "shot_retarget.usdc").is_file()
+    root = Sdf.Layer.FindOrOpen(str(folder / "shot_retargeted.usda"))
+    assert list(root.subLayerPaths) == ["./shot_retarget.usdc", "./shot.usda"]
+    assert root.customLayerData["usdretarget:graph"] == "/Graph"
+
+
+def test_user_layers_byte_identical(ran):
+    folder, _shot, before, _code = ran
+    assert {n: sha(folder / n) for n in USER_LAYERS} == before
+
+
+def test_generated_layer_matches_golden(ran):
+    from usdretarget.usd.diff import diff_layers
+
+    folder = ran[0]
+    generated = Sdf.Layer.OpenAsAnonymous(str(folder / "shot_retarget.usdc"))
+    if os.environ.get("UPDATE_BASELINES"):
+        GOLDEN.parent.mkdir(parents=True, exist_ok=True)
+        text = generated.ExportToString()
+        GOLDEN.write_text(text)
+        pytest.skip(f"UPDATE_BASELINES set: wrote {GOLDEN}")
+    assert GOLDEN.is_file(), f"{GOLDEN} missing: run with UPDATE_BASELINES=1 and commit it"
+    diffs = diff_layers(generated, Sdf.Layer.FindOrOpen(str(GOLDEN)), rtol=1e-3, atol=1e-3,
+                        ignore_keys=("usdretarget:*",))
+    assert not diffs, "\n".join(str(d) for d in diffs[:20])
+
+
+def test_output_has_animation_variance_stddev_and_cleaned_markers(ran):
+    stage = Usd.Stage.Open(str(ran[0] / "shot_retargeted.usda"))
+    anim = stage.GetPrimAtPath("/Character/Anim")
+    w = anim.GetAttribute("blendShapeWeights")
+    assert len(w.GetTimeSamples()) == 200
+    assert len(anim.GetAttribute("jawRotate").GetTimeSamples()) == 200
+    var = anim.GetAttribute("retarget:variance")
+    std = anim.GetAttribute("retarget:stddev")
+    assert len(var.GetTimeSamples()) == 200 and all(var.Get(t) > 0 for t in (1, 100, 200))
+    assert len(std.Get(50)) == 13 and list(std.GetCustomDataByKey("names"))[-1] == "jawRotate"
+    cleaned = stage.GetPrimAtPath("/Actor/MarkersCleaned")
+    assert cleaned and len(cleaned.GetAttribute("points").Get(105)) == 26
+    # the jaw (degrees) follows the actor's jaw: compare with the ground truth of the sample generator
+    from usdretarget.sample_stages import face
+
+    truth = face.character_response(face.scripted_weights(200))[:, -1]
+    jaw = np.array([anim.GetAttribute("jawRotate").Get(t) for t in range(1, 201)])
+    assert np.sqrt(np.mean((jaw - truth) ** 2)) < 5.0  # degrees, over a 0..27 degree range
+
+
+def _usdskel_points(stage, time):
+    """Deformed points of /Character/Face by UsdSkel at ``time`` (weights through the skel cache and mapper)."""
+    cache = UsdSkel.Cache()
+    root = UsdSkel.Root(stage.GetPrimAtPath("/Character"))
+    cache.Populate(root, Usd.TraverseInstanceProxies())
+    mesh = stage.GetPrimAtPath("/Character/Face")
+    skinning = cache.GetSkinningQuery(mesh)
+    skel_query = cache.GetSkelQuery(UsdSkel.Skeleton(stage.GetPrimAtPath("/Character/Skel")))
+    anim_weights = skel_query.GetAnimQuery().ComputeBlendShapeWeights(Usd.TimeCode(time))
+    weights = skinning.GetBlendShapeMapper().Remap(anim_weights)  # anim order -> the mesh's skel:blendShapes
+    assert len(weights) == len(skinning.GetBlendShapeOrder())
+    query = UsdSkel.BlendShapeQuery(UsdSkel.BindingAPI(mesh))
+    sub_w, shape_idx, sub_idx = query.ComputeSubShapeWeights(weights)
+    pts = mesh.GetAttribute("points").Get(Usd.TimeCode(time))
+    assert query.ComputeDeformedPoints(sub_w, shape_idx, sub_idx, query.ComputeBlendShapePointIndices(),
+                                       query.ComputeSubShapePointOffsets(), pts)
+    return np.asarray(pts, dtype=np.float64), np.asarray(anim_weights, dtype=np.float64)
+
+
+@pytest.mark.parametrize("time", [30.0, 101.0, 185.0])
+def test_usdskel_deformation_matches_numpy_deformer(ran, time):
+    from usdretarget.usd.rigs import deform, read_blendshape_rig
+
+    stage = Usd.Stage.Open(str(ran[0] / "shot_retargeted.usda"))
+    usd_points, anim_weights = _usdskel_points(stage, time)
+    rig = read_blendshape_rig(stage, "/Character")
+    names = stage.GetPrimAtPath("/Character/Anim").GetAttribute("blendShapes").Get()
+    ours = deform(rig, rig.weights_from(list(names), anim_weights))
+    np.testing.assert_allclose(ours, usd_points, rtol=0, atol=1e-4)
+    assert np.abs(ours - rig.neutral).max() > 0.05  # the face really moves at these times

@@ -1,5 +1,0 @@
-import sys
-
-from usdretarget.samples.shot import main
-
-sys.exit(main())
