@@ -219,3 +219,10 @@ def test_ict_landmarks_from_a_real_take(facedata):
     assert ms.points.shape == (300, 68, 3)
     motion = np.ptp(sim.clean, axis=0).max(axis=1)  # meters per marker over the clip
     assert 0.0005 < np.median(motion) < 0.03 and 0.005 < motion.max() < 0.05  # mm to cm of real facial motion
+
+
+def test_farthest_point_sample_from_seed_set():
+    g = np.stack(np.meshgrid(np.arange(10.0), np.arange(10.0), [0.0]), -1).reshape(-1, 3)
+    picks = farthest_point_sample(g, 3, seed_ids=[0, 99])
+    assert 0 not in picks and 99 not in picks
+    assert set(picks[:2].tolist()) == {9, 90}  # the corners farthest from the two seeds

@@ -86,13 +86,15 @@ def farthest_point_sample(
     *,
     candidates: Sequence[int] | slice | range | None = None,
     start: int | None = None,
+    seed_ids: Sequence[int] | None = None,
     random_state=None,
 ) -> np.ndarray:
     """``n`` well-spread vertex ids (greedy farthest-point sampling, Euclidean) among ``candidates``.
 
-    points (V, 3); candidates: ids, a range/slice of vertex indices, or None (all). start: the first id
-    (default: the candidate nearest the candidates' centroid, or a random one when random_state is given).
-    Returns ids (n,) into points, in selection order.
+    points (V, 3); candidates: ids, a range/slice of vertex indices, or None (all). seed_ids: vertices already
+    chosen (e.g. a landmark set): every pick is farthest from them and from the earlier picks, and they are not
+    returned. Without seeds, start is the first id (default: the candidate nearest the candidates' centroid, or
+    a random one when random_state is given). Returns ids (n,) into points, in selection order.
     """
     points = np.asarray(points, dtype=np.float64)
     if isinstance(candidates, slice):
@@ -108,6 +110,19 @@ def farthest_point_sample(
     if not 0 < n <= cand.size:
         raise InputError(f"farthest_point_sample: n must be in [1, {cand.size}] (got {n})")
     P = points[cand]
+    if seed_ids is not None and len(seed_ids):
+        seeds = np.asarray(list(seed_ids), dtype=np.int64)
+        keep = ~np.isin(cand, seeds)
+        cand, P = cand[keep], P[keep]
+        if not 0 < n <= cand.size:
+            raise InputError(f"farthest_point_sample: n must be in [1, {cand.size}] (got {n})")
+        dist = np.min(np.sum((P[:, None, :] - points[seeds][None, :, :]) ** 2, axis=2), axis=1)
+        chosen = []
+        for _ in range(n):
+            nxt = int(np.argmax(dist))
+            chosen.append(nxt)
+            dist = np.minimum(dist, np.sum((P - P[nxt]) ** 2, axis=1))
+        return cand[np.asarray(chosen)]
     if start is not None:
         where = np.flatnonzero(cand == start)
         if where.size == 0:

@@ -1,0 +1,380 @@
+"""A real-data shot from ``../shared/facedata`` that ``usdretarget run`` retargets (issue 4, item 6).
+
+The paper's evaluation set-up on real recordings, as a complete USD shot:
+
+* source: the ICT-FaceKit face driven by a take's ARKit curves (ARKit -> ICT through
+  :func:`usdretarget.usd.channel_map.arkit_to_ict_map`), its 68 landmark vertices (``facedata:landmarks68``) plus
+  40 face vertices farthest-point sampled over vertices 0..9408 as markers, in meters, with 0.5 mm Gaussian noise
+  seeded per take — the same draw of markers and noise as ``benchmarks/facedata_protocol.py``;
+* target: the MakeHuman head (referenced from the facedata file, decimetres: the shot takes its
+  ``metersPerUnit`` 0.1), its 52 ARKit blend shapes (visemes excluded); the recorded curves are the ground truth;
+* labelled pairs: frames of ``alex_rom_3`` (markers) with their curves as poses of a pose library;
+* unlabelled data: frames of the test take (markers) and poses of ``alex_rom_4`` (existing character animation);
+  the random draw is the benchmark's ``make_draws`` (same seed -> same frames);
+* the graph: the standard retarget nodes without head stabilisation (the virtual markers have no head motion).
+
+Everything lives in one marker set ``/Actor/Markers`` (30 fps time codes), in three blocks: the labelled frames
+at 1001.., the unlabelled test frames at 2001.., and the performance window (real timing from the take's
+timecodes) at 3001..  Layers written into ``out_dir``: shot.usda (root) sublayering graph.usda,
+correspondences.usda, actor.usda (centimetres) and character.usda.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from usdretarget.errors import InputError
+
+log = logging.getLogger("usdretarget.realdata")
+
+ICT_RIG = "rigs/ict_facekit_face.usdc"
+MH_RIG = "rigs/makehuman_arkit_head.usdc"
+LABEL_TAKE = "alex_rom_3"
+POSE_TAKE = "alex_rom_4"
+NOISE_M = 0.0005
+N_EXTRA_MARKERS = 40
+FACE_VERTEX_END = 9409  # vertices 0..9408 are the face region of the ICT mesh
+FPS = 30.0
+LABEL_START, UNLABELED_START, PERFORMANCE_START = 1001.0, 2001.0, 3001.0
+MARKERS_PATH = "/Actor/Markers"
+CHARACTER_PATH = "/Character"
+POSES_PATH = "/Library/Poses"
+PREVIOUS_PATH = "/Library/PreviousShot"
+GRAPH_PATH = "/Graph"
+
+
+def facedata_root(path: str | Path | None = None) -> Path:
+    """The facedata folder: ``path``, ``$USDRETARGET_FACEDATA`` or ``../shared/facedata`` beside the repository."""
+    if path is None:
+        env = os.environ.get("USDRETARGET_FACEDATA")
+        path = Path(env) if env else Path(__file__).resolve().parents[1] / ".." / "shared" / "facedata"
+    path = Path(path)
+    if not (path / "MANIFEST.md").is_file():
+        raise InputError(f"{path}: not a facedata folder (no MANIFEST.md)")
+    return path.resolve()
+
+
+@dataclass
+class TakeData:
+    """One take prepared like the benchmark: valid rows only. times_s (T,), curves (T, 52) in target order,
+    markers (T, 3M) meters with noise, clean (T, 3M) meters without."""
+
+    name: str
+    times_s: np.ndarray
+    curves: np.ndarray
+    markers: np.ndarray
+    clean: np.ndarray
+
+
+@dataclass
+class RealShot:
+    """What :func:`build_real_shot` wrote: file paths, the draw, and the ground truth of the performance window.
+
+    performance_times (N,) stage time codes of the window's frames; performance_rows (N,) their rows in the
+    test take; truth (N, 52) the recorded curves there (target order); scored (N,) False for rows also used as
+    unlabelled data; label_rows / unlabeled_source_rows / unlabeled_target_rows the draw.
+    """
+
+    folder: Path
+    shot: Path
+    test_take: str
+    target_names: tuple[str, ...]
+    marker_ids: np.ndarray
+    performance_times: np.ndarray
+    performance_rows: np.ndarray
+    truth: np.ndarray
+    scored: np.ndarray
+    label_rows: np.ndarray
+    unlabeled_source_rows: np.ndarray
+    unlabeled_target_rows: np.ndarray
+    character_anim: str
+    settings: dict = field(default_factory=dict)
+
+
+# ------------------------------------------------------------------------------------------------ data
+def _open(path: Path):
+    from usdretarget.usd.output import open_stage
+
+    return open_stage(path, what="facedata rig")
+
+
+def target_names(root: Path) -> tuple[str, ...]:
+    """The MakeHuman head's 52 ARKit names in its own blend-shape order."""
+    from usdretarget.io.llf import ARKIT_NAMES
+    from usdretarget.usd.rigs import read_blendshape_rig
+
+    stage = _open(root / MH_RIG)
+    rig = read_blendshape_rig(stage, stage.GetDefaultPrim().GetPath())
+    names = tuple(n for n in rig.names if n in ARKIT_NAMES)
+    if len(names) != 52:
+        raise InputError(f"{root / MH_RIG}: {len(names)} ARKit blend shapes, expected 52")
+    return names
+
+
+def ict_markers(root: Path):
+    """(ICT rig, marker vertex ids (108,)): the 68 landmarks + 40 farthest-point face vertices."""
+    from usdretarget.usd.rigs import read_blendshape_rig
+    from usdretarget.usd.virtual_markers import farthest_point_sample, vertex_set
+
+    stage = _open(root / ICT_RIG)
+    rig = read_blendshape_rig(stage, stage.GetDefaultPrim().GetPath())
+    landmarks = vertex_set(stage, rig.mesh_path, "facedata:landmarks68")
+    extra = farthest_point_sample(
+        rig.neutral, N_EXTRA_MARKERS, candidates=range(min(FACE_VERTEX_END, rig.n_points)), seed_ids=landmarks
+    )
+    return rig, np.concatenate([landmarks, extra])
+
+
+def _take_seed(take: str) -> int:
+    return int.from_bytes(hashlib.sha1(take.encode()).digest()[:4], "little")
+
+
+def load_take(root: Path, take: str, rig, ids: np.ndarray, names: tuple[str, ...], *, noise_m: float = NOISE_M) -> TakeData:
+    """A take's valid rows: curves in target order and its virtual markers (noise seeded by the take name)."""
+    from usdretarget.io.llf import read_live_link_face
+    from usdretarget.usd.channel_map import arkit_to_ict_map
+    from usdretarget.usd.virtual_markers import marker_trajectories
+
+    t = read_live_link_face(root / "performances" / f"{take}.csv.gz")
+    keep = t.valid
+    times, curves = t.times_s[keep], t.weights[keep]
+    A = arkit_to_ict_map().matrix(t.curve_names, rig.names)
+    inb = {rig.names.index(n): subs for n, subs in rig.inbetweens.items()}
+    P = marker_trajectories(rig.neutral, rig.offsets, curves @ A, ids, inbetweens=inb) * float(rig.meters_per_unit)
+    clean = P.reshape(P.shape[0], -1)
+    rng = np.random.default_rng(_take_seed(take))
+    X = clean + rng.normal(scale=noise_m, size=clean.shape)
+    order = [t.curve_names.index(n) for n in names]
+    return TakeData(take, times, curves[:, order], X, clean)
+
+
+def make_draw(n_label: int, n_test: int, n_pose: int, *, draw: int = 0, max_labels: int = 40,
+              n_unlabeled: int = 100, seed: int = 0):
+    """Draw number ``draw`` of the benchmark's ``make_draws`` (same seed, same frames):
+    (label rows (max_labels,), unlabelled source rows (n_unlabeled,), unlabelled target rows (n_unlabeled,))."""
+    rng = np.random.default_rng(seed)
+    for _ in range(draw + 1):
+        out = (rng.choice(n_label, max_labels, replace=False), rng.choice(n_test, n_unlabeled, replace=False),
+               rng.choice(n_pose, n_unlabeled, replace=False))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ layers
+def _new_stage(path: Path, doc: str, meters_per_unit: float):
+    from pxr import Usd, UsdGeom
+
+    if path.exists():
+        path.unlink()
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
+    stage.SetTimeCodesPerSecond(FPS)
+    stage.SetFramesPerSecond(FPS)
+    stage.GetRootLayer().documentation = doc
+    return stage
+
+
+def _write_anim(stage, path: str, names, times, values) -> None:
+    from pxr import UsdSkel, Vt
+
+    anim = UsdSkel.Animation.Define(stage, path)
+    anim.CreateBlendShapesAttr(list(names))
+    attr = anim.CreateBlendShapeWeightsAttr()
+    for t, row in zip(times, np.asarray(values, dtype=np.float32)):
+        attr.Set(Vt.FloatArray.FromNumpy(row), float(t))
+
+
+def build_real_shot(
+    out_dir: str | Path,
+    *,
+    facedata: str | Path | None = None,
+    test_take: str = "S07-001",
+    n_labels: int = 20,
+    max_labels: int = 40,
+    n_unlabeled: int = 100,
+    draw: int = 0,
+    seed: int = 0,
+    performance: slice = slice(0, 300),
+    noise_m: float = NOISE_M,
+    max_iter: int = 250,
+    latent_dim: int = 8,
+    n_neighbors: int = 8,
+    mode: str = "online",
+) -> RealShot:
+    """Write the real-data shot into ``out_dir`` (created) and return what it holds (see the module docstring).
+
+    The draw equals the benchmark's ``make_draws(n_draws > draw, ..., max_labels, n_unlabeled, seed)[draw]``;
+    the graph's random state is ``seed + draw`` as the benchmark's models'.  ``performance`` selects the rows of
+    the test take's valid frames that form the performance to retarget.
+    """
+    from pxr import Sdf
+
+    from usdretarget.usd.markers import MarkerSet, write_markers
+
+    root = facedata_root(facedata)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    names = target_names(root)
+    rig, ids = ict_markers(root)
+    lab = load_take(root, LABEL_TAKE, rig, ids, names, noise_m=noise_m)
+    pose = load_take(root, POSE_TAKE, rig, ids, names, noise_m=noise_m)
+    test = load_take(root, test_take, rig, ids, names, noise_m=noise_m)
+    if not 0 < n_labels <= max_labels:
+        raise InputError(f"n_labels must be in [1, {max_labels}] (got {n_labels})")
+    label_rows, unl_src, unl_tgt = make_draw(
+        lab.curves.shape[0], test.curves.shape[0], pose.curves.shape[0], draw=draw, max_labels=max_labels,
+        n_unlabeled=n_unlabeled, seed=seed,
+    )
+    label_rows = label_rows[:n_labels]
+    perf_rows = np.arange(test.curves.shape[0])[performance]
+    if perf_rows.size < 2:
+        raise InputError(f"performance {performance} selects {perf_rows.size} frames of {test_take}")
+    M = ids.size
+
+    # ---- actor: one marker set, three blocks
+    times = np.concatenate([
+        LABEL_START + np.arange(label_rows.size),
+        UNLABELED_START + np.arange(unl_src.size),
+        PERFORMANCE_START + (test.times_s[perf_rows] - test.times_s[perf_rows[0]]) * FPS,
+    ])
+    X = np.vstack([lab.markers[label_rows], test.markers[unl_src], test.markers[perf_rows]])
+    marker_names = tuple([f"landmark{k:02d}" for k in range(68)] + [f"face{k:02d}" for k in range(M - 68)])
+    actor = _new_stage(out / "actor.usda", f"Virtual markers on the ICT face: labelled frames of {LABEL_TAKE} at "
+                       f"{LABEL_START:g}.., unlabelled frames of {test_take} at {UNLABELED_START:g}.., the "
+                       f"performance ({test_take}) at {PERFORMANCE_START:g}..", 0.01)
+    actor.DefinePrim("/Actor", "Xform")
+    actor.SetStartTimeCode(float(times[0]))
+    actor.SetEndTimeCode(float(times[-1]))
+    ms = MarkerSet(names=marker_names, points=X.reshape(-1, M, 3), valid=np.ones((X.shape[0], M), bool), times=times,
+                   time_codes_per_second=FPS, prim_path=MARKERS_PATH, capture_rate=FPS,
+                   source=f"virtual markers, facedata {test_take}")
+    write_markers(actor.GetRootLayer(), MARKERS_PATH, ms, meters_per_unit=0.01)
+    actor.GetRootLayer().Save()
+
+    # ---- character: the MakeHuman head by reference, pose library, existing animation
+    char = _new_stage(out / "character.usda", "The MakeHuman head (referenced from facedata), its pose library "
+                      f"(label poses of {LABEL_TAKE}) and existing animation ({POSE_TAKE} poses).", 0.1)
+    prim = char.DefinePrim(CHARACTER_PATH, "SkelRoot")
+    rig_file = os.path.relpath(root / MH_RIG, out)
+    prim.GetReferences().AddReference(Sdf.Reference(rig_file, Sdf.Path("/MakeHumanHead")))
+    char.DefinePrim("/Library", "Scope")
+    _write_anim(char, POSES_PATH, names, 1.0 + np.arange(label_rows.size), lab.curves[label_rows])
+    _write_anim(char, PREVIOUS_PATH, names, 1.0 + np.arange(unl_tgt.size), pose.curves[unl_tgt])
+    char.GetRootLayer().Save()
+    anim_path = f"{CHARACTER_PATH}/Skel/Anim"
+
+    # ---- correspondences
+    corr = _new_stage(out / "correspondences.usda", f"{label_rows.size} labelled pairs ({LABEL_TAKE} frames <-> "
+                      "pose-library poses) and the unlabelled sources of the draw.", 0.1)
+    corr.DefinePrim("/Correspondences", "Scope")
+    for i in range(label_rows.size):
+        p = corr.DefinePrim(f"/Correspondences/Label_{i + 1:02d}", "RetargetLabel")
+        p.CreateRelationship("source").SetTargets([Sdf.Path(MARKERS_PATH)])
+        p.CreateAttribute("sourceTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(LABEL_START + i))
+        p.CreateRelationship("poseAnimation").SetTargets([Sdf.Path(POSES_PATH)])
+        p.CreateAttribute("poseTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(1.0 + i))
+        p.SetCustomDataByKey("facedata:row", int(label_rows[i]))
+    for name, src, start, count in (("Performance", MARKERS_PATH, UNLABELED_START, unl_src.size),
+                                    ("PreviousShot", PREVIOUS_PATH, 1.0, unl_tgt.size)):
+        p = corr.DefinePrim(f"/Correspondences/{name}", "RetargetUnlabeledSource")
+        p.CreateRelationship("source").SetTargets([Sdf.Path(src)])
+        p.CreateAttribute("startTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(start))
+        p.CreateAttribute("endTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(start + count - 1))
+        p.CreateAttribute("sampleCount", Sdf.ValueTypeNames.Int).Set(0)
+    corr.GetRootLayer().Save()
+
+    # ---- graph (the standard nodes; no head stabilisation: virtual markers have no head motion)
+    graph = _new_stage(out / "graph.usda", "Retarget graph of the real-data shot.", 0.1)
+    _author_graph(graph, anim_path=anim_path, random_state=seed + draw, latent_dim=latent_dim,
+                  n_neighbors=n_neighbors, n_unlabeled=n_unlabeled, max_iter=max_iter, mode=mode)
+    graph.GetRootLayer().Save()
+
+    shot = _new_stage(out / "shot.usda", f"Real-data shot: {test_take} virtual markers on the ICT face retargeted "
+                      "onto the MakeHuman head. Run `usdretarget run shot.usda`.", 0.1)
+    shot.SetStartTimeCode(float(times[0]))
+    shot.SetEndTimeCode(float(times[-1]))
+    shot.GetRootLayer().subLayerPaths = ["./graph.usda", "./correspondences.usda", "./actor.usda", "./character.usda"]
+    shot.GetRootLayer().customLayerData = {"facedata": {
+        "testTake": test_take, "labelTake": LABEL_TAKE, "poseTake": POSE_TAKE, "nLabels": int(label_rows.size),
+        "nUnlabeled": int(n_unlabeled), "draw": int(draw), "seed": int(seed), "noiseM": float(noise_m),
+        "performanceFirstRow": int(perf_rows[0]), "performanceFrames": int(perf_rows.size)}}
+    shot.GetRootLayer().Save()
+
+    scored = ~np.isin(perf_rows, unl_src)
+    return RealShot(
+        folder=out, shot=out / "shot.usda", test_take=test_take, target_names=names, marker_ids=ids,
+        performance_times=times[-perf_rows.size:], performance_rows=perf_rows, truth=test.curves[perf_rows],
+        scored=scored, label_rows=label_rows, unlabeled_source_rows=unl_src, unlabeled_target_rows=unl_tgt,
+        character_anim=anim_path,
+        settings={"max_iter": max_iter, "latent_dim": latent_dim, "n_neighbors": n_neighbors, "mode": mode,
+                  "random_state": seed + draw, "n_unlabeled": n_unlabeled},
+    )
+
+
+def _author_graph(stage, *, anim_path, random_state, latent_dim, n_neighbors, n_unlabeled, max_iter, mode) -> None:
+    import usdretarget_nodes as N
+    from usdretarget.graph.usd_graph import author_graph, author_node
+
+    author_graph(stage, GRAPH_PATH)
+    p = f"{GRAPH_PATH}/"
+    author_node(stage, p + "ReadMarkers", N.ReadMarkers, rels={"markers": MARKERS_PATH})
+    author_node(stage, p + "Character", N.ReadCharacterParameters, rels={"animation": anim_path},
+                values={"exclude": ["viseme_*"]})
+    author_node(stage, p + "Correspondences", N.ReadCorrespondences, rels={"correspondences": "/Correspondences"},
+                connect={"markers": "ReadMarkers.markers", "character": "Character.character"})
+    author_node(stage, p + "Normalize", N.Normalize, connect={"training": "Correspondences.training"},
+                values={"perColumnY": False})
+    author_node(stage, p + "Prior", N.BuildLLEPrior, connect={"normalized": "Normalize.normalized"},
+                values={"nNeighbors": n_neighbors, "nUnlabeled": n_unlabeled, "randomState": random_state})
+    author_node(stage, p + "Align", N.AlignInit, connect={"prior": "Prior.prior"},
+                values={"latentDim": latent_dim, "randomState": random_state})
+    author_node(stage, p + "Train", N.TrainSGPLVM,
+                connect={"selection": "Prior.selection", "prior": "Prior.prior", "latents": "Align.latents",
+                         "normalizerX": "Normalize.normalizerX", "normalizerY": "Normalize.normalizerY"},
+                values={"maxIter": max_iter, "modelPath": "", "nNeighbors": n_neighbors,
+                        "nUnlabeled": n_unlabeled, "randomState": random_state})
+    author_node(stage, p + "SourceMap", N.SourceMap, connect={"model": "Train.model", "markers": "ReadMarkers.markers"},
+                values={"mode": mode})
+    author_node(stage, p + "TargetMap", N.TargetMap, connect={"model": "Train.model", "latents": "SourceMap.latents"})
+    author_node(stage, p + "WriteAnimation", N.WriteAnimation,
+                connect={"animation": "TargetMap.animation", "character": "Character.character",
+                         "variance": "TargetMap.variance", "stddev": "TargetMap.stddev"})
+
+
+def read_retargeted(shot: RealShot, output: str | Path | None = None) -> np.ndarray:
+    """(N, 52) weights the run wrote on the character at the performance frames (target order)."""
+    from pxr import Usd
+
+    from usdretarget.usd.rigs import read_parameters
+
+    path = Path(output) if output else shot.folder / "shot_retargeted.usda"
+    stage = Usd.Stage.Open(str(path))
+    track = read_parameters(stage, shot.character_anim, times=shot.performance_times)
+    return track.select(shot.target_names).values
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m usdretarget.realdata OUT_DIR [TEST_TAKE]``: write the shot; prints nothing, logs the path."""
+    import sys
+
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv:
+        sys.stderr.write("usage: python -m usdretarget.realdata OUT_DIR [TEST_TAKE]\n")
+        return 2
+    logging.basicConfig(level=logging.INFO)
+    shot = build_real_shot(argv[0], test_take=argv[1] if len(argv) > 1 else "S07-001")
+    log.info("wrote %s", shot.shot)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
+
+
+__all__ = ["RealShot", "TakeData", "build_real_shot", "load_take", "make_draw", "read_retargeted", "target_names"]
