@@ -29,6 +29,7 @@ from pxr import Usd, UsdGeom, UsdValidation
 from usdretarget.errors import InputError
 from usdretarget.usd.diff import _numeric
 from usdretarget.usd.output import open_stage
+from usdretarget.usd.schemas import API_SCHEMAS, SCHEMA_TYPES
 
 __all__ = ["Issue", "SEVERITIES", "check_file", "check_stage", "usd_validator_names"]
 
@@ -40,9 +41,8 @@ _SEVERITY = {
     UsdValidation.ValidationErrorType.Warn: "warning",
     UsdValidation.ValidationErrorType.Info: "info",
 }
-_OUR_TYPES = ("RetargetGraph", "RetargetNode", "RetargetLabel", "RetargetUnlabeledSource", "RetargetModel",
-              "RetargetChannelMap")
-_OUR_APIS = ("MocapMarkersAPI",)
+_OUR_TYPES = SCHEMA_TYPES
+_OUR_APIS = API_SCHEMAS
 
 
 @dataclass(frozen=True)

@@ -71,13 +71,14 @@ _TIME_TOL = 1e-9
 @dataclass(frozen=True)
 class Difference:
     """One difference: ``path`` (prim/property path, ``/`` for the layer), ``time`` (time code, or None),
-    ``kind`` (see :data:`KINDS`), ``a``/``b`` the values in each input (None when absent), ``message``."""
+    ``kind`` (see :data:`KINDS`), ``a``/``b`` the values in each input (None when absent; not part of
+    equality), ``message``."""
 
     path: str
     time: float | None
     kind: str
-    a: object = field(repr=False)
-    b: object = field(repr=False)
+    a: object = field(repr=False, compare=False)
+    b: object = field(repr=False, compare=False)
     message: str
 
     def sort_key(self):
