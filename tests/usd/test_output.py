@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pxr import Sdf, Usd, UsdGeom, Vt
 
@@ -281,3 +282,19 @@ def test_unwritable_out_dir_is_input_error(tmp_path):
     with OutputLayers(shot, out_dir=blocker / "out") as out:
         with pytest.raises(InputError, match="file/out: cannot create the output folder"):
             out.commit()
+
+
+def test_markers_written_through_output_layers_read_back_on_source_times(tmp_path):
+    """With the marker reader/writer: a marker set read from the shot and written to the generated layer
+    reads back through the output root on the same stage times with the same values (meters)."""
+    from usdretarget.usd.markers import read_markers, write_markers
+
+    shot = _make_shot(tmp_path)
+    source = read_markers(Usd.Stage.Open(str(shot)), "/World/Markers")
+    with OutputLayers(shot) as out:
+        write_markers(out.layer, "/World/Cleaned", source, meters_per_unit=0.1)
+        _, root = out.commit()
+    back = read_markers(Usd.Stage.Open(str(root)), "/World/Cleaned")
+    np.testing.assert_array_equal(back.times, source.times)
+    np.testing.assert_allclose(back.points, source.points, rtol=1e-6, atol=1e-7)
+    assert back.time_codes_per_second == 30
