@@ -82,8 +82,10 @@ def test_check_exit_codes_and_output(tmp_path, capsys):
     assert out.strip().splitlines()[-1] == f"{bad}: 4 error(s), 0 warning(s), 0 info"
     assert main(["check", str(bad), "--no-usd-validators", "--json"]) == 1
     assert [i["code"] for i in json.loads(capsys.readouterr().out)] == ["usdretarget:NonFinite"]
-    assert main(["check", "--list-validators", str(bad)]) == 0
+    assert main(["check", "--list-validators"]) == 0
     assert "usdValidation:CompositionErrorTest" in capsys.readouterr().out.split()
+    assert main(["check"]) == 2
+    assert "a USD FILE to validate is required" in capsys.readouterr().err
 
     garbage = tmp_path / "garbage.usda"
     garbage.write_bytes(b"\x00\x01\x02 not usd" * 10)

@@ -21,7 +21,7 @@ def register(subparsers) -> None:
             "inf, model layers read back). Exit code 0 clean, 1 errors or warnings, 2 bad input."
         ),
     )
-    p.add_argument("file", metavar="FILE", help="USD file to validate")
+    p.add_argument("file", metavar="FILE", nargs="?", help="USD file to validate")
     p.add_argument("--skip", action="append", default=[], metavar="VALIDATOR",
                    help="skip a UsdValidation validator by name (repeatable)")
     p.add_argument("--no-usd-validators", action="store_true", help="run only usdretarget's checks")
@@ -31,12 +31,15 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from usdretarget.errors import InputError
     from usdretarget.usd.check import check_file, usd_validator_names
 
     if args.list_validators:
         for name in usd_validator_names():
             print(name)
         return 0
+    if not args.file:
+        raise InputError("check: a USD FILE to validate is required")
     issues = check_file(args.file, usd_validators=not args.no_usd_validators, skip=args.skip)
     if args.json:
         json.dump([{"severity": i.severity, "code": i.code, "path": i.path, "time": i.time, "message": i.message}
