@@ -184,7 +184,9 @@ def test_usd_front_end_from_an_imported_take_keeps_gaps(tmp_path):
         if t != 2:
             w.Set(Vt.FloatArray([0.1 * t, 0.5, 0.9]), t)
     take.Save()
-    ms, _ = virtual_marker_set(stage, "/Rig", animation="/Take/Anim", anim_stage=take)
+    with pytest.raises(InputError, match="channel\\(s\\) extra of /Take/Anim"):
+        virtual_marker_set(stage, "/Rig", animation="/Take/Anim", anim_stage=take)
+    ms, _ = virtual_marker_set(stage, "/Rig", animation="/Take/Anim", anim_stage=take, strict=False)
     np.testing.assert_allclose(ms.times, np.arange(5))
     np.testing.assert_array_equal(ms.valid[:, 0], [True, True, False, True, True])
     rig = read_blendshape_rig(stage, "/Rig")
@@ -226,3 +228,29 @@ def test_farthest_point_sample_from_seed_set():
     picks = farthest_point_sample(g, 3, seed_ids=[0, 99])
     assert 0 not in picks and 99 not in picks
     assert set(picks[:2].tolist()) == {9, 90}  # the corners farthest from the two seeds
+
+
+def test_imported_live_link_take_drives_the_ict_face(facedata, tmp_path):
+    """import-llf output -> SkelAnimation with ARKit names -> ICT face through the ARKit->ICT channel map."""
+    from usdretarget.io.llf import read_live_link_face
+    from usdretarget.io.to_usd import write_live_link_take
+    from usdretarget.usd.channel_map import arkit_to_ict_map
+
+    take = read_live_link_face(facedata / "performances" / "apfel.csv.gz")
+    take.times_s, take.weights, take.angles, take.valid = (a[200:260] for a in (take.times_s, take.weights, take.angles, take.valid))
+    assert not take.valid.all()  # this window holds lost-tracking rows
+    out = write_live_link_take(take, tmp_path / "apfel.usdc", start=1)
+    rig_stage = Usd.Stage.Open(str(facedata / "rigs" / "ict_facekit_face.usdc"))
+    ms, sim = virtual_marker_set(rig_stage, "/ICTFace", animation="/apfel/Skel/Anim",
+                                 anim_stage=Usd.Stage.Open(str(out)), channel_map=arkit_to_ict_map())
+    assert ms.points.shape == (60, 68, 3) and ms.time_codes_per_second == 30.0
+    np.testing.assert_array_equal(ms.valid.all(axis=1), take.valid)
+    rig = read_blendshape_rig(rig_stage, "/ICTFace")
+    A = arkit_to_ict_map().matrix(take.curve_names, rig.names)
+    k = int(np.flatnonzero(take.valid)[5])
+    expect = deform(rig, take.weights[k] @ A)[select_vertices(rig_stage, rig, vertex_set_name="facedata:landmarks68").ids]
+    np.testing.assert_allclose(ms.points[k], expect * 0.01, atol=1e-6)
+    with pytest.raises(InputError, match="pass a channel_map"):
+        from pxr import Usd as _Usd
+
+        virtual_marker_set(rig_stage, "/ICTFace", animation="/apfel/Skel/Anim", anim_stage=_Usd.Stage.Open(str(out)))

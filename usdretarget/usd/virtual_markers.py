@@ -386,6 +386,8 @@ def virtual_marker_set(
     selection: VertexSelection | None = None,
     prim_path: str = "/Markers",
     valid: np.ndarray | None = None,
+    channel_map=None,
+    strict: bool = True,
     **simulate_kwargs,
 ):
     """A MarkerSet (points in meters) of virtual markers on the rig at ``rig_path`` of ``stage``.
@@ -393,6 +395,10 @@ def virtual_marker_set(
     The animation is either ``weights`` (T, S) in rig order (or (T, K) named by ``weight_names``) at stage time
     codes ``times`` (default 0..T-1), or the SkelAnimation ``animation`` (read with read_parameters from
     ``anim_stage``, default ``stage``; its ``retarget:valid`` flags, when authored, mark invalid frames).
+    ``channel_map`` (a :class:`usdretarget.usd.channel_map.ChannelMap`, e.g. ``arkit_to_ict_map()``) renames,
+    splits or merges the animation's channels into the rig's (e.g. an imported Live Link Face take driving the
+    ICT face); without it channels are matched by name. strict: an animation channel the rig lacks is an
+    InputError (False: it is ignored with a warning).
     ``selection`` defaults to the mesh's ``facedata:landmarks68``.  Further keywords go to
     :func:`simulate_markers` (noise_m, head_rotation_deg, head_translation_m, occlusion_rate_hz, random_state).
     Returns (MarkerSet, SimulatedMarkers).
@@ -405,14 +411,25 @@ def virtual_marker_set(
     if animation is not None:
         flag_times = _valid_times(src_stage, animation)
         track = read_parameters(src_stage, animation, times=flag_times)
+        if channel_map is not None:
+            track = channel_map.apply_track(track, strict=False)
         w = rig_weights(rig, track.names, track.values, strict=False)
         unknown = [n for n in track.names if n not in rig.names]
+        if unknown and strict:
+            raise InputError(
+                f"{rig.mesh_path}: channel(s) {', '.join(unknown[:8])}{' ...' if len(unknown) > 8 else ''} of "
+                f"{animation} are not blend shapes of the rig (pass a channel_map, or strict=False to ignore them)"
+            )
         if unknown:
             log.warning("%s: animation channels not on the rig are ignored: %s", rig.mesh_path, ", ".join(unknown))
         times = track.times
         valid = _valid_flags(src_stage, animation, times) if valid is None else valid
     elif weights is not None:
         w = np.atleast_2d(np.asarray(weights, dtype=np.float64))
+        if channel_map is not None:
+            if weight_names is None:
+                raise InputError("virtual_marker_set: channel_map needs weight_names")
+            w, weight_names = channel_map.apply(w, list(weight_names), strict=False)
         if weight_names is not None:
             w = rig_weights(rig, weight_names, w)
         times = np.arange(w.shape[0], dtype=np.float64) if times is None else np.asarray(times, dtype=np.float64)
