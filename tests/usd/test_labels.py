@@ -157,3 +157,20 @@ def test_new_labels_without_existing_ones_need_targets(tmp_path):
         e.add(1, 1, source="/Actor/Markers")
     with pytest.raises(InputError, match="not found"):
         LabelEditor(tmp_path / "missing.usda")
+
+
+def test_add_labels_layer_to_an_open_stage(shot):
+    from pxr import Usd
+
+    from usdretarget.usd.labels import add_labels_layer
+
+    stage = Usd.Stage.Open(str(shot))
+    assert add_labels_layer(stage) is None  # no labels layer yet
+    e = LabelEditor(shot)
+    e.add(30, 4)
+    e.save()
+    assert add_labels_layer(stage) == labels_layer_path(shot)
+    assert len(list_labels(stage)) == 3
+    assert add_labels_layer(stage) is None  # not twice
+    with pytest.raises(InputError, match="labels layer not found"):
+        add_labels_layer(stage, labels=shot.with_name("nope.usda"))

@@ -7,8 +7,9 @@ The mechanism (the animator's files are never edited):
   the shot's existing labels use), authored with the Sdf API and saved atomically, with the shot's
   ``timeCodesPerSecond`` so label times mean the same frames.
 * :func:`open_shot` opens the shot with its labels layer, when present, sublayered into the stage's
-  *session layer*: strongest, so label edits win; no user layer is touched.  ``usdretarget run`` and every
-  ``label`` subcommand open shots this way.  A TD who prefers a file-only set-up adds
+  *session layer* (:func:`add_labels_layer` does the same for a stage already open): strongest, so label
+  edits win; no user layer is touched.  Every ``label`` subcommand opens shots this way, and so should
+  ``usdretarget run``.  A TD who prefers a file-only set-up adds
   ``@./SHOT_labels.usda@`` once as the FIRST (strongest) entry of the shot's ``subLayers``; open_shot then
   sees it in the layer stack and does not add it twice.
 * Removing a label defined in the labels layer deletes its prim spec; removing a label the animator authored
@@ -57,30 +58,46 @@ def _layer_stack_paths(stage: Usd.Stage) -> set[Path]:
     return out
 
 
+def add_labels_layer(stage: Usd.Stage, shot_path: str | Path | None = None, *, labels: str | Path | None = None) -> Path | None:
+    """Compose the shot's labels layer into an open ``stage`` (appended to its session layer's subLayers).
+
+    labels: the labels layer (default ``SHOT_labels.usda`` beside ``shot_path``, or beside the stage's root
+    layer). Returns the path composed, or None when there is no labels layer or the stage already has it in
+    its layer stack. A labels path given explicitly must exist (InputError).
+    """
+    from usdretarget.usd.output import open_layer
+
+    if labels is None:
+        shot_path = Path(shot_path) if shot_path is not None else Path(stage.GetRootLayer().realPath or "")
+        if not shot_path.name:
+            return None
+        label_path = labels_layer_path(shot_path)
+        if not label_path.is_file():
+            return None
+    else:
+        label_path = Path(labels)
+        if not label_path.is_file():
+            raise InputError(f"{label_path}: labels layer not found")
+    if label_path.resolve() in _layer_stack_paths(stage):
+        return None  # the TD sublayered it into the shot already
+    open_layer(label_path, what="labels layer", fresh=False)  # readable, or InputError naming it
+    stage.GetSessionLayer().subLayerPaths.append(str(label_path.resolve()))
+    log.info("%s: labels composed over the shot (session sublayer)", label_path)
+    return label_path
+
+
 def open_shot(shot_path: str | Path, *, labels: str | Path | bool | None = None) -> Usd.Stage:
     """Open the shot stage with its labels layer composed in (see the module docstring).
 
     labels: None -> ``SHOT_labels.usda`` when it exists; a path -> that labels layer (must exist); False -> the
     shot alone.  Missing or unreadable shot -> InputError naming the file.
     """
-    from usdretarget.usd.output import open_layer, open_stage
+    from usdretarget.usd.output import open_stage
 
-    shot_path = Path(shot_path)
-    if labels is False:
-        return open_stage(shot_path, what="shot")
-    label_path = labels_layer_path(shot_path) if labels in (None, True) else Path(labels)
-    if not label_path.is_file():
-        if labels not in (None, True):
-            raise InputError(f"{label_path}: labels layer not found")
-        return open_stage(shot_path, what="shot")
-    stage = open_stage(shot_path, what="shot")
-    if label_path.resolve() in _layer_stack_paths(stage):
-        return stage  # the TD sublayered it into the shot already
-    open_layer(label_path, what="labels layer", fresh=False)  # readable, or InputError naming it
-    session = Sdf.Layer.CreateAnonymous("labels_session.usda")
-    session.subLayerPaths.append(str(label_path.resolve()))
-    root = stage.GetRootLayer()
-    return Usd.Stage.Open(root, session)
+    stage = open_stage(Path(shot_path), what="shot")
+    if labels is not False:
+        add_labels_layer(stage, shot_path, labels=None if labels in (None, True) else labels)
+    return stage
 
 
 @dataclass
@@ -422,6 +439,7 @@ class LabelEditor:
 
 
 __all__ = [
+    "add_labels_layer",
     "DEFAULT_SCOPE",
     "LABELS_SUFFIX",
     "LabelEditor",
