@@ -58,7 +58,8 @@ class SourceMap(Node):
         Port("model", "RetargetModel", required=True),
         Port("markers", "MarkerSet", required=True, doc="the (stabilised) markers of the shot"),
         Port("transforms", "HeadTransforms", doc="head transforms to put the cleaned markers back in capture space"),
-        Port("mode", "token", "online", doc="'online' (causal, real time), 'offline' (smoother) or 'independent'"),
+        Port("mode", "token", "online", doc="'online' (causal, real time), 'offline' (smoother) or 'independent'",
+             choices=("online", "offline", "independent")),
         Port("sigmaC", "double", -1.0, doc="marker noise std in stage units (negative: the model's own noise)"),
         Port("sigmaT", "double", -1.0, doc="temporal smoothness, stage units per second (negative: 3 normalised "
                                            "units per second; inf: none)"),

@@ -48,8 +48,9 @@ class StabilizeHead(Node):
     inputs = (
         Port("markers", "MarkerSet", required=True),
         Port("rigidMarkers", "token[]", (), doc="rigid marker names (empty: the prim's mocap:rigidMarkers)"),
-        Port("reference", "token", "mean", doc="'mean' (Procrustes mean) or 'first' frame"),
-        Port("fill", "token", "hold", doc="frames without 3 rigid markers: 'hold' or 'interpolate'"),
+        Port("reference", "token", "mean", doc="'mean' (Procrustes mean) or 'first' frame", choices=("mean", "first")),
+        Port("fill", "token", "hold", doc="frames without 3 rigid markers: 'hold' or 'interpolate'",
+             choices=("hold", "interpolate")),
     )
     outputs = (
         Port("markers", "MarkerSet", doc="head-fixed markers"),

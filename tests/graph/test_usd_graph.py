@@ -149,3 +149,29 @@ def test_author_node_round_trips():
     assert stage.GetPrimAtPath("/Graph/A").GetAttribute("node:version").Get() == 2
     res = evaluate(validate_graph(read_graph(stage), registry()), EvalContext(stage=stage))
     assert res.value("/Graph/A", "sum") == pytest.approx(5.5)
+
+
+def test_graph_interface_inputs_feed_nodes(shot):
+    text = SHOT.replace('def RetargetGraph "Graph"\n{\n', 'def RetargetGraph "Graph"\n{\n    double inputs:gain = 7\n')
+    text = text.replace("double inputs:value.connect = </Graph/Sum.outputs:total>",
+                        "double inputs:value.connect = </Graph.inputs:gain>")
+    shot.write_text(text)
+    stage = Usd.Stage.Open(str(shot))
+    g = validate_graph(read_graph(stage), registry())
+    assert g.nodes["/Graph/Out"]["literals"]["value"][0] == 7.0 and not g.in_edges("/Graph/Out")
+    evaluate(g, EvalContext(stage=stage, output=object()))
+    assert nodetypes.Sink.WRITTEN == [7.0]
+
+
+def test_choices_are_checked_before_running():
+    from usdretarget.graph import NodeRegistry, Node, Port, graph_from_spec
+
+    class Mode(Node):
+        type_name = "test.Mode"
+        inputs = (Port("mode", "token", "a", choices=("a", "b")),)
+
+    reg = NodeRegistry()
+    reg.register(Mode)
+    validate_graph(graph_from_spec({"M": {"type": "test.Mode", "inputs": {"mode": "b"}}}), reg)
+    with pytest.raises(InputError, match=r"/Graph/M.inputs:mode: 'c' is not one of 'a', 'b'"):
+        validate_graph(graph_from_spec({"M": {"type": "test.Mode", "inputs": {"mode": "c"}}}), reg)

@@ -150,6 +150,8 @@ def validate_graph(graph: nx.DiGraph, registry: NodeRegistry) -> nx.DiGraph:
                                 f"as a {usd_type} value")
             elif not accepts_usd_type(port.type, usd_type):
                 problems.append(f"{path}.inputs:{name}: type mismatch: authored {usd_type}, the port takes {port.type}")
+            elif port.choices and value not in port.choices:
+                problems.append(f"{path}.inputs:{name}: {value!r} is not one of {', '.join(map(repr, port.choices))}")
         for name, targets in data["rels"].items():
             port = cls.input_port(name)
             if port is None:

@@ -54,7 +54,8 @@ class Port:
     """One input or output of a node type.
 
     ``name`` is the attribute name without the ``inputs:``/``outputs:`` prefix; ``default`` is used when nothing is
-    authored (``None`` for no default); a ``required`` input must be authored or connected.
+    authored (``None`` for no default); a ``required`` input must be authored or connected; ``choices``: the
+    allowed values of a token/string input (checked before anything runs).
     """
 
     name: str
@@ -62,12 +63,15 @@ class Port:
     default: Any = None
     doc: str = ""
     required: bool = False
+    choices: tuple = ()
 
     def describe(self) -> str:
         """One line for listings: ``name: type = default  (required) - doc``."""
         text = f"{self.name}: {self.type}"
         if self.default is not None:
             text += f" = {self.default!r}"
+        if self.choices:
+            text += f"  one of {', '.join(map(str, self.choices))}"
         if self.required:
             text += "  (required)"
         if self.doc:

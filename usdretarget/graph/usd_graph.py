@@ -3,7 +3,9 @@
 The only module of the graph engine that imports ``pxr``.  A graph prim has ``RetargetNode`` descendants, each
 with ``uniform token node:type``, ``uniform int node:version`` (optional), literal ``inputs:*`` attributes,
 ``inputs:*`` attribute connections to other nodes' ``outputs:*`` (``inputs:model.connect =
-</Graph/Train.outputs:model>``) and ``inputs:*`` relationships to scene prims.
+</Graph/Train.outputs:model>``) or to the graph's own interface inputs (``inputs:mode.connect =
+</Graph.inputs:mode>``: the node takes the value authored on the graph prim, so a shot overrides one attribute),
+and ``inputs:*`` relationships to scene prims.
 """
 
 from __future__ import annotations
@@ -100,6 +102,13 @@ def read_graph(stage: Usd.Stage, graph_path: str | None = None) -> nx.DiGraph:
                 rels[name] = [str(t) for t in prop.GetTargets()]
                 continue
             conns = prop.GetConnections()
+            if len(conns) == 1 and conns[0].GetPrimPath() == root.GetPath() and conns[0].name.startswith(INPUTS):
+                # a graph interface input (as on a UsdShade NodeGraph): the node takes the graph's value
+                gattr = root.GetAttribute(conns[0].name)
+                if gattr and gattr.HasAuthoredValue() and not gattr.GetConnections():
+                    value, canon = _python_value(gattr, gattr.Get())
+                    literals[name] = (value, canon, str(gattr.GetTypeName()))
+                    continue
             if conns:
                 connections[name] = [
                     (str(c.GetPrimPath()), c.name[len(OUTPUTS):] if c.name.startswith(OUTPUTS) else c.name)
