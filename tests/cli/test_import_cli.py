@@ -154,3 +154,23 @@ def test_import_c3d_without_the_package(tmp_path, capsys, monkeypatch):
     (tmp_path / "x.c3d").write_bytes(b"\x00" * 1024)
     assert main(["import-c3d", str(tmp_path / "x.c3d"), "--out", str(tmp_path / "o.usda")]) == 2
     assert "pip install usdretarget[c3d]" in capsys.readouterr().err
+
+
+@needs_markers
+def test_import_marker_csv(tmp_path, capsys):
+    from usdretarget.usd.markers import read_markers
+
+    src = tmp_path / "cap.csv"
+    src.write_text("time,a.x,a.y,a.z,b.x,b.y,b.z\n0,10,0,0,0,10,0\n0.5,,,,0,20,0\n")
+    out = tmp_path / "cap.usda"
+    assert main(["import-c3d", str(src), "--out", str(out)]) == 2
+    assert "pass --units" in capsys.readouterr().err and not out.exists()
+    assert main(["import-c3d", str(src), "--out", str(out), "--units", "cm"]) == 0
+    stage = Usd.Stage.Open(str(out))
+    assert stage.GetTimeCodesPerSecond() == 2.0
+    ms = read_markers(stage, "/cap/Markers")
+    np.testing.assert_array_equal(ms.valid, [[True, True], [False, True]])
+    np.testing.assert_allclose(ms.points[1, 1], [0, 0.2, 0], atol=1e-7)
+    trc = tmp_path / "x.trc"
+    write_trc(trc, _capture())
+    assert main(["import-c3d", str(trc), "--out", str(out), "--units", "cm"]) == 2
