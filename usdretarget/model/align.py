@@ -86,7 +86,8 @@ def align_init(prior: LLEPrior, latent_dim: int = 8, *, scale: float = 1.0, rand
     positive (deterministic).  random_state seeds the start vector of the sparse solver only.
 
     On the facedata protocol a smaller start (scale 0.25–0.5) reached a lower training energy within the default
-    iteration budget (the trained latents end near std 0.2–0.4) and a similar or slightly lower error.
+    iteration budget (the trained latents end near std 0.2–0.4), with an error indistinguishable from the
+    unit-variance start over 8 draws.
     """
     if not isinstance(prior, LLEPrior):
         raise ValueError(f"prior must be an LLEPrior, got {type(prior).__name__}")

@@ -52,7 +52,8 @@ __all__ = [
 log = logging.getLogger("usdretarget.model.train")
 
 THETA_INIT = (1.0, 1.0, 100.0)  # [P] (θ1, θ2, θ3) for both GPs
-MAX_ITER = 250  # [C] L-BFGS-B iterations: converged to ~1e-4 relative energy at the paper's size in < 0.5 s
+MAX_ITER = 200  # [C] L-BFGS-B iterations. Facedata protocol, 40 labels, 8 draws: RMS 0.1210 / 0.1213 / 0.1217 at
+# 150 / 250 / 400 iterations (flat: the draw dominates), and 200 keeps the paper-size fit well inside 0.5 s.
 # [C] box on log θ beyond the θ3 cap: keeps exp() finite and K well defined; far outside any sensible value
 _LOG_THETA_MIN = np.log([1e-6, 1e-6, 1e-2])
 _LOG_THETA_MAX = np.log([1e6, 1e6, np.inf])
