@@ -8,7 +8,7 @@ import numpy as np
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 
-def make_shot(folder: Path, *, fps: float = 24.0) -> Path:
+def make_shot(folder: Path, *, fps: float = 24.0, hide_b_at: int | None = None) -> Path:
     """shot.usda (24 fps) sublayering correspondences.usda (2 labels under /Correspondences) and data.usda
     (/Actor/Markers points at 1..50, /Library/Poses SkelAnimation at 1..5, /Character/Anim)."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -17,8 +17,11 @@ def make_shot(folder: Path, *, fps: float = 24.0) -> Path:
     pts = UsdGeom.Points.Define(data, "/Actor/Markers")
     pts.GetPrim().AddAppliedSchema("MocapMarkersAPI")
     pts.GetPrim().CreateAttribute("mocap:markerNames", Sdf.ValueTypeNames.TokenArray).Set(["a", "b"])
+    valid = pts.GetPrim().CreateAttribute("primvars:mocap:valid", Sdf.ValueTypeNames.BoolArray) if hide_b_at else None
     for t in range(1, 51):
         pts.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(np.full((2, 3), t, np.float32)), t)
+        if valid is not None:
+            valid.Set(Vt.BoolArray([True, t != hide_b_at]), t)
     for path in ("/Library/Poses", "/Character/Anim"):
         anim = UsdSkel.Animation.Define(data, path)
         anim.CreateBlendShapesAttr(["jawOpen", "smile"])

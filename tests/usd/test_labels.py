@@ -174,3 +174,15 @@ def test_add_labels_layer_to_an_open_stage(shot):
     assert add_labels_layer(stage) is None  # not twice
     with pytest.raises(InputError, match="labels layer not found"):
         add_labels_layer(stage, labels=shot.with_name("nope.usda"))
+
+
+def test_source_time_must_be_a_frame_with_every_marker_seen(tmp_path):
+    shot = make_shot(tmp_path / "occ", hide_b_at=12)
+    e = LabelEditor(shot)
+    with pytest.raises(InputError, match="time 10.5 is not a frame of /Actor/Markers \\(nearest 10\\)"):
+        e.add(10.5, 1)
+    with pytest.raises(InputError, match="frame 12 of /Actor/Markers has occluded markers b"):
+        e.add(12, 1)
+    with pytest.raises(InputError, match="time 1.5 is not a frame of /Library/Poses"):
+        e.add(13, 1.5)
+    assert e.add(13, 1) == "/Correspondences/Label_03"

@@ -158,8 +158,8 @@ def _is_defined(stage: Usd.Stage, path) -> bool:
     return bool(prim) and prim.IsDefined()
 
 
-def _time_range(prim: Usd.Prim) -> tuple[float, float] | None:
-    """(first, last) time code of the data a source or pose prim animates; None when not time-sampled."""
+def _sample_times(prim: Usd.Prim) -> np.ndarray:
+    """Sorted time codes of the data a source or pose prim animates (empty when not time-sampled)."""
     attrs = []
     if prim.IsA(UsdSkel.Animation):
         attrs.append(UsdSkel.Animation(prim).GetBlendShapeWeightsAttr())
@@ -167,8 +167,21 @@ def _time_range(prim: Usd.Prim) -> tuple[float, float] | None:
         attrs.append(UsdGeom.PointBased(prim).GetPointsAttr())
     else:
         attrs += [a for a in prim.GetAttributes() if a.GetTypeName() in (Sdf.ValueTypeNames.Float, Sdf.ValueTypeNames.Double)]
-    times = [t for a in attrs if a for t in (a.GetTimeSamples() or [])]
-    return (min(times), max(times)) if times else None
+    times = {t for a in attrs if a for t in (a.GetTimeSamples() or [])}
+    return np.array(sorted(times), dtype=np.float64)
+
+
+def _occluded_markers(prim: Usd.Prim, time: float) -> list[str]:
+    """Names of the markers of a marker set flagged invalid (primvars:mocap:valid) at ``time``."""
+    valid_attr = prim.GetAttribute("primvars:mocap:valid")
+    names_attr = prim.GetAttribute("mocap:markerNames")
+    if not valid_attr or not names_attr or not valid_attr.HasValue():
+        return []
+    valid = valid_attr.Get(time)
+    names = list(names_attr.Get() or [])
+    if valid is None or len(valid) != len(names):
+        return []
+    return [n for n, v in zip(names, valid) if not v]
 
 
 class LabelEditor:
@@ -243,10 +256,7 @@ class LabelEditor:
         where = self.shot_path
         if not path:
             raise InputError(f"{where}: no {what} given and none can be inferred from existing labels; pass {option}")
-        try:
-            sdf_path = Sdf.Path(path)
-        except Exception:  # noqa: BLE001 - pxr raises assorted errors on malformed paths
-            sdf_path = Sdf.Path()
+        sdf_path = Sdf.Path(path) if Sdf.Path.IsValidPathString(path) else Sdf.Path()
         if sdf_path.isEmpty or not sdf_path.IsAbsolutePath() or not sdf_path.IsPrimPath():
             raise InputError(f"{where}: {option} {path!r} is not an absolute prim path")
         prim = self.stage.GetPrimAtPath(sdf_path)
@@ -258,11 +268,22 @@ class LabelEditor:
             prim.IsA(UsdSkel.Animation) or prim.IsA(UsdGeom.PointBased) or prim.HasAPI("MocapMarkersAPI")
         ):
             log.warning("%s: source %s is neither a marker set nor a SkelAnimation", where, path)
-        span = _time_range(prim)
-        if span is not None and not (span[0] - 1e-6 <= time <= span[1] + 1e-6):
-            raise InputError(
-                f"{where}: time {time:g} is outside {path}'s animation (time codes {span[0]:g}..{span[1]:g})"
-            )
+        samples = _sample_times(prim)
+        if samples.size:
+            if not (samples[0] - 1e-6 <= time <= samples[-1] + 1e-6):
+                raise InputError(
+                    f"{where}: time {time:g} is outside {path}'s animation (time codes {samples[0]:g}..{samples[-1]:g})"
+                )
+            nearest = samples[np.argmin(np.abs(samples - time))]
+            if abs(nearest - time) > 1e-6:
+                raise InputError(f"{where}: time {time:g} is not a frame of {path} (nearest {nearest:g})")
+        if what == "source":
+            hidden = _occluded_markers(prim, time)
+            if hidden:
+                raise InputError(
+                    f"{where}: frame {time:g} of {path} has occluded markers {', '.join(hidden[:10])}"
+                    f"{' ...' if len(hidden) > 10 else ''}; label a frame where every marker is seen"
+                )
         return str(sdf_path)
 
     @staticmethod
