@@ -254,3 +254,15 @@ def test_imported_live_link_take_drives_the_ict_face(facedata, tmp_path):
         from pxr import Usd as _Usd
 
         virtual_marker_set(rig_stage, "/ICTFace", animation="/apfel/Skel/Anim", anim_stage=_Usd.Stage.Open(str(out)))
+
+
+def test_select_landmarks_plus_farthest_matches_the_benchmark_markers(facedata):
+    """68 landmarks + 40 farthest face vertices: the benchmark protocol's marker set."""
+    from usdretarget.realdata import ict_markers
+
+    stage = Usd.Stage.Open(str(facedata / "rigs" / "ict_facekit_face.usdc"))
+    rig = read_blendshape_rig(stage, "/ICTFace")
+    sel = select_vertices(stage, rig, vertex_set_name="facedata:landmarks68", n_farthest=40,
+                          farthest_candidates=range(9409), rigid_set_name="facedata:rigidVertices", n_rigid=4)
+    np.testing.assert_array_equal(sel.ids[:108], ict_markers(facedata)[1])
+    assert len(sel.names) == 112 and sel.rigid == ("rigid_00", "rigid_01", "rigid_02", "rigid_03")

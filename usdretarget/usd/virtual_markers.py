@@ -325,7 +325,8 @@ def select_vertices(
     n_rigid: int = 0,
 ) -> VertexSelection:
     """Marker vertices of ``rig`` (a BlendShapeRig): explicit ``ids``, and/or the named set on its mesh, and/or
-    ``n_farthest`` farthest-point samples among ``farthest_candidates``; plus ``n_rigid`` farthest-point
+    ``n_farthest`` farthest-point samples among ``farthest_candidates`` (farthest from the vertices chosen
+    before them); plus ``n_rigid`` farthest-point
     samples of the rigid set (``rigid_set_name``, e.g. ``facedata:rigidVertices``) flagged as rigid markers.
 
     Names: ``v<id>`` for ids and samples, ``<set>_<k>`` for a named set (``landmarks68_07``), ``rigid_<k>``.
@@ -341,15 +342,16 @@ def select_vertices(
         short = vertex_set_name.split(":")[-1]
         chosen += arr.tolist()
         names += [f"{short}_{k:02d}" for k in range(arr.size)]
-    if n_farthest:
-        arr = farthest_point_sample(rig.neutral, n_farthest, candidates=farthest_candidates)
+    if n_farthest:  # spread away from the markers chosen so far (never repeating one)
+        arr = farthest_point_sample(rig.neutral, n_farthest, candidates=farthest_candidates, seed_ids=chosen or None)
         chosen += arr.tolist()
         names += [f"v{i}" for i in arr]
     rigid: list[str] = []
     if n_rigid:
         if not rigid_set_name:
             raise InputError("n_rigid > 0 needs rigid_set_name (e.g. 'facedata:rigidVertices')")
-        arr = farthest_point_sample(rig.neutral, n_rigid, candidates=vertex_set(stage, rig.mesh_path, rigid_set_name))
+        rigid_ids = np.setdiff1d(vertex_set(stage, rig.mesh_path, rigid_set_name), np.asarray(chosen, dtype=np.int64))
+        arr = farthest_point_sample(rig.neutral, n_rigid, candidates=rigid_ids)
         chosen += arr.tolist()
         rigid = [f"rigid_{k:02d}" for k in range(arr.size)]
         names += rigid
