@@ -16,12 +16,18 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import eigsh
 
+from threadpoolctl import threadpool_limits
+
 from usdretarget.model._validation import check_positive_int, check_random_state
 from usdretarget.model.lle import LLEPrior
 
 __all__ = ["align_init", "check_connected", "DENSE_MAX"]
 
 log = logging.getLogger("usdretarget.model.align")
+
+# [C] BLAS limited to one thread: these small dense products were many times slower multi-threaded on a 2-core
+# machine shared with other work
+_single_thread = threadpool_limits.wrap(limits=1)
 
 DENSE_MAX = 1500  # [C] up to this many latents a dense eigh is used; above it shift-invert eigsh
 
@@ -76,6 +82,7 @@ def check_connected(prior: LLEPrior) -> int:
     return int(n_comp)
 
 
+@_single_thread
 def align_init(prior: LLEPrior, latent_dim: int = 8, *, scale: float = 1.0, random_state=None) -> np.ndarray:
     """Initial latents Z0 (N, dz) from the alignment matrix of ``prior``.
 

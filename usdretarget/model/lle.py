@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from threadpoolctl import threadpool_limits
+
 from usdretarget.model._validation import check_matrix, check_positive_int, check_random_state
 from usdretarget.model.kernel import sq_dists
 from usdretarget.model.sgplvm import latent_rows
@@ -24,6 +26,10 @@ from usdretarget.model.sgplvm import latent_rows
 __all__ = ["lle_weights", "select_unlabeled", "LLEPrior", "build_lle_prior", "nearest_neighbors"]
 
 log = logging.getLogger("usdretarget.model.lle")
+
+# [C] BLAS limited to one thread: these small dense products were many times slower multi-threaded on a 2-core
+# machine shared with other work
+_single_thread = threadpool_limits.wrap(limits=1)
 
 _BLOCK = 512  # rows per block of the pairwise-distance computations (memory: _BLOCK x n doubles)
 
@@ -50,6 +56,7 @@ def nearest_neighbors(U: np.ndarray, n_neighbors: int) -> np.ndarray:
     return out
 
 
+@_single_thread
 def lle_weights(U, n_neighbors: int = 8, reg: float = 1e-3) -> sp.csr_matrix:
     """LLE reconstruction weights C (n, n), CSR: row i holds the weights of its k neighbours, summing to 1.
 
@@ -102,6 +109,7 @@ def _duplicate_of(U: np.ndarray, rows: np.ndarray, ref: np.ndarray, tol: float) 
     return hit
 
 
+@_single_thread
 def select_unlabeled(
     U,
     *,
@@ -260,6 +268,7 @@ class LLEPrior:
         return np.asarray(self.L @ Z)
 
 
+@_single_thread
 def build_lle_prior(Xn_all, Yn_all, n_labeled: int, *, n_neighbors: int = 8, reg: float = 1e-3) -> LLEPrior:
     """Build M and L from the two spaces.
 

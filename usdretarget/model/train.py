@@ -345,8 +345,9 @@ def train(
     if parallel is None:
         parallel = (os.cpu_count() or 1) >= 2
     pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="usdretarget-train") if parallel else None
-    f = _Energy(GPData.from_data(Xn_all), GPData.from_data(Yn_all), x_rows, y_rows, N, dz,
-                None if prior is None else prior.L, executor=pool)
+    with threadpool_limits(limits=1):  # even the one-off N×N eigh is many times slower multi-threaded here
+        data_x, data_y = GPData.from_data(Xn_all), GPData.from_data(Yn_all)
+    f = _Energy(data_x, data_y, x_rows, y_rows, N, dz, None if prior is None else prior.L, executor=pool)
     lo = np.minimum(_LOG_THETA_MIN, np.log(theta3_max))
     hi = np.minimum(_LOG_THETA_MAX, [np.inf, np.inf, np.log(theta3_max)])
     theta_bounds = [(float(a), float(b) if np.isfinite(b) else None) for a, b in zip(lo, hi)]
