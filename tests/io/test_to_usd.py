@@ -70,16 +70,25 @@ def test_time_codes_snap_only_when_asked_and_safe(tmp_path):
         take_time_codes(take, 0.0)
 
 
-def test_real_take_with_tracking_loss(facedata, tmp_path):
-    take = read_live_link_face(facedata / "performances" / "apfel.csv.gz")
-    out = write_live_link_take(take, tmp_path / "apfel.usdc")
+@pytest.mark.parametrize(
+    "name", ["alex_rom_3", "alex_rom_4", "S07-001", "S88-001", "facial", "apfel"]
+)
+def test_every_real_take(facedata, tmp_path, name):
+    take = read_live_link_face(facedata / "performances" / f"{name}.csv.gz")
+    out = write_live_link_take(take, tmp_path / f"{name}.usdc")
     stage = Usd.Stage.Open(str(out))
-    anim = UsdSkel.Animation(stage.GetPrimAtPath("/apfel/Skel/Anim"))
-    assert anim.GetBlendShapeWeightsAttr().GetNumTimeSamples() == int(take.valid.sum()) == 1926 - 35
+    prim = stage.GetDefaultPrim()
+    anim = UsdSkel.Animation(stage.GetPrimAtPath(prim.GetPath().AppendPath("Skel/Anim")))
+    weights = anim.GetBlendShapeWeightsAttr()
+    assert weights.GetNumTimeSamples() == int(take.valid.sum())
     valid = anim.GetPrim().GetAttribute(VALID_ATTR)
-    assert valid.GetNumTimeSamples() == 1926
-    flags = np.array([valid.Get(t) for t in valid.GetTimeSamples()])
-    np.testing.assert_array_equal(flags, take.valid)
+    codes = np.asarray(valid.GetTimeSamples())
+    assert codes.size == take.n_frames
+    np.testing.assert_allclose(codes, take.times_s * 30.0, atol=1e-9)
+    np.testing.assert_array_equal([valid.Get(t) for t in codes], take.valid)
+    k = int(np.flatnonzero(take.valid)[-1])
+    np.testing.assert_allclose(np.asarray(weights.Get(codes[k])), take.weights[k], atol=1e-6)
+    assert stage.GetRootLayer().customLayerData["startTimecode"] == take.start_timecode
 
 
 def test_bad_output_path(tmp_path):
