@@ -266,3 +266,28 @@ def test_select_landmarks_plus_farthest_matches_the_benchmark_markers(facedata):
                           farthest_candidates=range(9409), rigid_set_name="facedata:rigidVertices", n_rigid=4)
     np.testing.assert_array_equal(sel.ids[:108], ict_markers(facedata)[1])
     assert len(sel.names) == 112 and sel.rigid == ("rigid_00", "rigid_01", "rigid_02", "rigid_03")
+
+
+def test_head_motion_is_undone_by_head_stabilisation():
+    """Virtual head motion and usd.stabilize agree on conventions: stabilised markers equal the clean ones up to
+    one fixed rigid transform."""
+    from usdretarget.usd.markers import MarkerSet
+    from usdretarget.usd.stabilize import stabilize_head
+
+    rig = _rig(V=40, S=4, inbetween=False)
+    rig.offsets[:, 30:] = 0.0  # vertices 30..39 move only with the head
+    ids = np.r_[0:10, 30:36]
+    w = np.random.default_rng(4).uniform(0, 1, (120, 4))
+    sim = simulate_markers(rig.neutral, rig.offsets, w, ids, meters_per_unit=0.1, head_rotation_deg=8.0,
+                           head_translation_m=0.05, random_state=1)
+    assert np.abs(sim.points - sim.clean).max() > 0.01  # the head really moved
+    names = tuple(f"m{i}" for i in ids)
+    ms = MarkerSet(names=names, points=sim.points, valid=sim.valid, times=np.arange(120.0),
+                   time_codes_per_second=30.0, prim_path="/M", rigid_names=names[10:])
+    stab, _ = stabilize_head(ms)
+    A, B = stab.points[0], sim.clean[0]
+    ca, cb = A.mean(0), B.mean(0)
+    U, _, Vt_ = np.linalg.svd((A - ca).T @ (B - cb))
+    R = U @ np.diag([1, 1, np.sign(np.linalg.det(U @ Vt_))]) @ Vt_
+    aligned = (stab.points - ca) @ R + cb
+    np.testing.assert_allclose(aligned, sim.clean, atol=1e-8)
