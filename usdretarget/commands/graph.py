@@ -62,11 +62,15 @@ def draw_png(g, path: str) -> None:
             g.nodes[n]["layer"] = layer
     pos = nx.multipartite_layout(g, subset_key="layer")
     labels = {n: f"{n.rsplit('/', 1)[-1]}\n{g.nodes[n]['cls'].type_name}" for n in g}
-    fig, ax = plt.subplots(figsize=(max(6, 2.2 * (1 + max(g.nodes[n]['layer'] for n in g))), 6))
-    nx.draw_networkx(g, pos, ax=ax, labels=labels, node_color="#cfe3f7", node_size=2600, font_size=7,
-                     arrowsize=14, edge_color="#555555")
-    edge_labels = {(u, v): ", ".join(f"{a}->{b}" for a, b in d["ports"]) for u, v, d in g.edges(data=True)}
-    nx.draw_networkx_edge_labels(g, pos, edge_labels=edge_labels, font_size=6, ax=ax)
+    fig, ax = plt.subplots(figsize=(max(6, 2.2 * (1 + max(g.nodes[n]['layer'] for n in g))), 4.5))
+    style = "arc3,rad=0.18"  # curved edges keep layer-skipping connections visible
+    nx.draw_networkx_nodes(g, pos, ax=ax, node_color="#cfe3f7", node_size=2600)
+    nx.draw_networkx_labels(g, pos, labels=labels, ax=ax, font_size=7)
+    nx.draw_networkx_edges(g, pos, ax=ax, arrowsize=14, edge_color="#555555", node_size=2600,
+                           connectionstyle=style)
+    edge_labels = {(u, v): ", ".join(a if a == b else f"{a}->{b}" for a, b in d["ports"])
+                   for u, v, d in g.edges(data=True)}
+    nx.draw_networkx_edge_labels(g, pos, edge_labels=edge_labels, font_size=6, ax=ax, connectionstyle=style)
     ax.set_title(g.graph.get("path", ""))
     ax.axis("off")
     fig.tight_layout()
