@@ -28,8 +28,7 @@ def author_default_graph(stage, path: str = "/Graph", *, markers: str, correspon
     author_node(stage, p + "Train", N.TrainSGPLVM,
                 connect={"selection": "Prior.selection", "prior": "Prior.prior", "latents": "Align.latents",
                          "normalizerX": "Normalize.normalizerX", "normalizerY": "Normalize.normalizerY"},
-                values={"maxIter": max_iter, "modelPath": model_path, "nNeighbors": n_neighbors,
-                        "nUnlabeled": n_unlabeled, "randomState": random_state})
+                values={"maxIter": max_iter, "modelPath": model_path})
     author_node(stage, p + "SourceMap", N.SourceMap,
                 connect={"model": "Train.model", "markers": "Stabilize.markers", "transforms": "Stabilize.transforms"},
                 values={"mode": mode})

@@ -78,7 +78,8 @@ class BuildLLEPrior(Node):
                                   reference=Yn_l, random_state=seeds[1])
         else:
             iy = np.zeros(0, dtype=np.intp)
-        sel = Selection(np.vstack([Xn_l, d.Xn_pool[l:][ix]]), np.vstack([Yn_l, d.Yn_pool[l:][iy]]), l, ix, iy)
+        sel = Selection(np.vstack([Xn_l, d.Xn_pool[l:][ix]]), np.vstack([Yn_l, d.Yn_pool[l:][iy]]), l, ix, iy,
+                        n_neighbors=int(nNeighbors), n_unlabeled=int(nUnlabeled), random_state=int(randomState))
         try:
             prior = build_lle_prior(sel.Xn_all, sel.Yn_all, l, n_neighbors=int(nNeighbors))
         except ValueError as exc:
@@ -121,9 +122,6 @@ class TrainSGPLVM(Node):
         Port("maxIter", "int", 250, doc="L-BFGS-B iterations"),
         Port("theta3Max", "double", 1e4, doc="bound of each GP's noise precision (normalised units)"),
         Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory"),
-        Port("nNeighbors", "int", 8, doc="recorded in the model (connect from the prior's node value)"),
-        Port("nUnlabeled", "int", 100, doc="recorded in the model"),
-        Port("randomState", "int", 0, doc="recorded in the model"),
     )
     outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter"),)
 
@@ -144,8 +142,7 @@ class TrainSGPLVM(Node):
         ctx.report("training", f"reused {path} (inputs unchanged)")
         return {"model": load_retargeter(path)}
 
-    def compute(self, ctx, selection, prior, latents, normalizerX, normalizerY, maxIter, theta3Max, modelPath,
-                nNeighbors, nUnlabeled, randomState):
+    def compute(self, ctx, selection, prior, latents, normalizerX, normalizerY, maxIter, theta3Max, modelPath):
         import time
 
         from usdretarget.model.train import train
@@ -169,8 +166,8 @@ class TrainSGPLVM(Node):
         seconds = time.perf_counter() - start
         r = assemble_retargeter(
             normalizerX, normalizerY, sel, prior, latents, model, latent_dim=latents.shape[1],
-            n_neighbors=int(nNeighbors), n_unlabeled=int(nUnlabeled), max_iter=int(maxIter),
-            theta3_max=float(theta3Max), random_state=int(randomState),
+            n_neighbors=sel.n_neighbors, n_unlabeled=sel.n_unlabeled, max_iter=int(maxIter),
+            theta3_max=float(theta3Max), random_state=sel.random_state,
         )
         ctx.report("training", f"{sel.n_labeled} labels + {sel.index_x.size} / {sel.index_y.size} unlabelled, "
                    f"{model.n_iter} iterations in {seconds:.1f} s")
@@ -193,7 +190,8 @@ def assemble_retargeter(nx, ny, selection, prior, Z0, model, *, latent_dim, n_ne
         return bool(active.size and not np.allclose(active, active[0]))
 
     r = Retargeter(latent_dim=latent_dim, n_neighbors=n_neighbors, per_column_x=per_column(nx),
-                   per_column_y=per_column(ny), n_unlabeled=n_unlabeled, max_iter=max_iter, theta3_max=theta3_max, random_state=random_state)
+                   per_column_y=per_column(ny), n_unlabeled=n_unlabeled, max_iter=max_iter, theta3_max=theta3_max,
+                   random_state=random_state)
     state = {
         "normalizer_x_": nx, "normalizer_y_": ny, "unlabeled_index_x_": selection.index_x,
         "unlabeled_index_y_": selection.index_y, "prior_": prior, "Z0_": Z0, "model_": model,

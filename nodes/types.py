@@ -73,13 +73,17 @@ class NormalizedData:
 
 @dataclass
 class Selection:
-    """The training rows chosen: Xn_all = [Xn_l; Xn_u[ix]], Yn_all = [Yn_l; Yn_u[iy]]."""
+    """The training rows chosen: Xn_all = [Xn_l; Xn_u[ix]], Yn_all = [Yn_l; Yn_u[iy]]; the settings that chose
+    them (n_neighbors, n_unlabeled, random_state) travel along, to be recorded with the model."""
 
     Xn_all: np.ndarray
     Yn_all: np.ndarray
     n_labeled: int
     index_x: np.ndarray
     index_y: np.ndarray
+    n_neighbors: int = 8
+    n_unlabeled: int = 100
+    random_state: int = 0
 
 
 def coordinate_names(markers) -> tuple[str, ...]:
