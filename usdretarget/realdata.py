@@ -248,7 +248,7 @@ def build_real_shot(
     actor = _new_stage(out / "actor.usda", f"Virtual markers on the ICT face: labelled frames of {LABEL_TAKE} at "
                        f"{LABEL_START:g}.., unlabelled frames of {test_take} at {UNLABELED_START:g}.., the "
                        f"performance ({test_take}) at {PERFORMANCE_START:g}..", 0.01)
-    actor.DefinePrim("/Actor", "Xform")
+    actor.SetDefaultPrim(actor.DefinePrim("/Actor", "Xform"))
     actor.SetStartTimeCode(float(times[0]))
     actor.SetEndTimeCode(float(times[-1]))
     ms = MarkerSet(names=marker_names, points=X.reshape(-1, M, 3), valid=np.ones((X.shape[0], M), bool), times=times,
@@ -261,6 +261,7 @@ def build_real_shot(
     char = _new_stage(out / "character.usda", "The MakeHuman head (referenced from facedata), its pose library "
                       f"(label poses of {LABEL_TAKE}) and existing animation ({POSE_TAKE} poses).", 0.1)
     prim = char.DefinePrim(CHARACTER_PATH, "SkelRoot")
+    char.SetDefaultPrim(prim)
     rig_file = os.path.relpath(root / MH_RIG, out)
     prim.GetReferences().AddReference(Sdf.Reference(rig_file, Sdf.Path("/MakeHumanHead")))
     char.DefinePrim("/Library", "Scope")
@@ -272,7 +273,7 @@ def build_real_shot(
     # ---- correspondences
     corr = _new_stage(out / "correspondences.usda", f"{label_rows.size} labelled pairs ({LABEL_TAKE} frames <-> "
                       "pose-library poses) and the unlabelled sources of the draw.", 0.1)
-    corr.DefinePrim("/Correspondences", "Scope")
+    corr.SetDefaultPrim(corr.DefinePrim("/Correspondences", "Scope"))
     for i in range(label_rows.size):
         p = corr.DefinePrim(f"/Correspondences/Label_{i + 1:02d}", "RetargetLabel")
         p.CreateRelationship("source").SetTargets([Sdf.Path(MARKERS_PATH)])
@@ -293,12 +294,14 @@ def build_real_shot(
     graph = _new_stage(out / "graph.usda", "Retarget graph of the real-data shot.", 0.1)
     _author_graph(graph, anim_path=anim_path, random_state=seed + draw, latent_dim=latent_dim,
                   n_neighbors=n_neighbors, n_unlabeled=n_unlabeled, max_iter=max_iter, mode=mode)
+    graph.SetDefaultPrim(graph.GetPrimAtPath(GRAPH_PATH))
     graph.GetRootLayer().Save()
 
     shot = _new_stage(out / "shot.usda", f"Real-data shot: {test_take} virtual markers on the ICT face retargeted "
                       "onto the MakeHuman head. Run `usdretarget run shot.usda`.", 0.1)
     shot.SetStartTimeCode(float(times[0]))
     shot.SetEndTimeCode(float(times[-1]))
+    shot.GetRootLayer().defaultPrim = CHARACTER_PATH.strip("/")
     shot.GetRootLayer().subLayerPaths = ["./graph.usda", "./correspondences.usda", "./actor.usda", "./character.usda"]
     shot.GetRootLayer().customLayerData = {"facedata": {
         "testTake": test_take, "labelTake": LABEL_TAKE, "poseTake": POSE_TAKE, "nLabels": int(label_rows.size),
@@ -318,33 +321,22 @@ def build_real_shot(
 
 
 def _author_graph(stage, *, anim_path, random_state, latent_dim, n_neighbors, n_unlabeled, max_iter, mode) -> None:
+    """The project's standard graph (usdretarget_nodes.graphs.author_default_graph) with two changes: no head
+    stabilisation (markers wired straight from ReadMarkers) and the MakeHuman visemes excluded."""
     import usdretarget_nodes as N
-    from usdretarget.graph.usd_graph import author_graph, author_node
+    from usdretarget.graph.usd_graph import author_node
+    from usdretarget_nodes.graphs import author_default_graph
 
-    author_graph(stage, GRAPH_PATH)
+    author_default_graph(stage, GRAPH_PATH, markers=MARKERS_PATH, correspondences="/Correspondences",
+                         character=anim_path, model_path="", random_state=random_state, latent_dim=latent_dim,
+                         n_neighbors=n_neighbors, n_unlabeled=n_unlabeled, max_iter=max_iter, mode=mode,
+                         per_column_y=False)
     p = f"{GRAPH_PATH}/"
-    author_node(stage, p + "ReadMarkers", N.ReadMarkers, rels={"markers": MARKERS_PATH})
-    author_node(stage, p + "Character", N.ReadCharacterParameters, rels={"animation": anim_path},
-                values={"exclude": ["viseme_*"]})
-    author_node(stage, p + "Correspondences", N.ReadCorrespondences, rels={"correspondences": "/Correspondences"},
-                connect={"markers": "ReadMarkers.markers", "character": "Character.character"})
-    author_node(stage, p + "Normalize", N.Normalize, connect={"training": "Correspondences.training"},
-                values={"perColumnY": False})
-    author_node(stage, p + "Prior", N.BuildLLEPrior, connect={"normalized": "Normalize.normalized"},
-                values={"nNeighbors": n_neighbors, "nUnlabeled": n_unlabeled, "randomState": random_state})
-    author_node(stage, p + "Align", N.AlignInit, connect={"prior": "Prior.prior"},
-                values={"latentDim": latent_dim, "randomState": random_state})
-    author_node(stage, p + "Train", N.TrainSGPLVM,
-                connect={"selection": "Prior.selection", "prior": "Prior.prior", "latents": "Align.latents",
-                         "normalizerX": "Normalize.normalizerX", "normalizerY": "Normalize.normalizerY"},
-                values={"maxIter": max_iter, "modelPath": "", "nNeighbors": n_neighbors,
-                        "nUnlabeled": n_unlabeled, "randomState": random_state})
-    author_node(stage, p + "SourceMap", N.SourceMap, connect={"model": "Train.model", "markers": "ReadMarkers.markers"},
-                values={"mode": mode})
-    author_node(stage, p + "TargetMap", N.TargetMap, connect={"model": "Train.model", "latents": "SourceMap.latents"})
-    author_node(stage, p + "WriteAnimation", N.WriteAnimation,
-                connect={"animation": "TargetMap.animation", "character": "Character.character",
-                         "variance": "TargetMap.variance", "stddev": "TargetMap.stddev"})
+    author_node(stage, p + "Character", N.ReadCharacterParameters, values={"exclude": ["viseme_*"]})
+    author_node(stage, p + "Correspondences", N.ReadCorrespondences, connect={"markers": "ReadMarkers.markers"})
+    source_map = author_node(stage, p + "SourceMap", N.SourceMap, connect={"markers": "ReadMarkers.markers"})
+    source_map.RemoveProperty("inputs:transforms")
+    stage.RemovePrim(p + "Stabilize")
 
 
 def read_retargeted(shot: RealShot, output: str | Path | None = None) -> np.ndarray:

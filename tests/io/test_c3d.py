@@ -72,9 +72,10 @@ def test_roundtrip_helper(tmp_path):
     pts = rng.normal(size=(6, 4, 3))
     valid = rng.uniform(size=(6, 4)) > 0.2
     pts[~valid] = 0
-    cap = MarkerCapture(tuple("abcd"), pts, valid, np.arange(1, 7), 240.0, "m", 1.0, Path("x"))
+    cap = MarkerCapture(tuple("abcd"), pts, valid, np.arange(1, 7), 240.0, "m", 1.0, Path("x"), up_axis="Z")
     write_c3d(tmp_path / "r.c3d", cap)
     got = read_c3d(tmp_path / "r.c3d")
+    assert got.up_axis == "Z"
     np.testing.assert_array_equal(got.valid, valid)
     np.testing.assert_allclose(got.points, pts, atol=1e-6)
     assert got.rate == 240.0 and got.units == "m"

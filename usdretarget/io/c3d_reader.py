@@ -3,7 +3,8 @@ usdretarget[c3d]``).
 
 Points come with a residual word per sample; a negative residual (or a non-finite coordinate) marks a gap.
 Some exporters also write gaps as exact (0, 0, 0): with ``zeros_are_gaps=True`` (the default) those count as gaps
-too.  Units come from ``POINT:UNITS`` (``mm`` when absent, the C3D default), the rate from ``POINT:RATE``.
+too.  Units come from ``POINT:UNITS`` (``mm`` when absent, the C3D default), the rate from ``POINT:RATE``, the up
+axis from ``POINT:Y_SCREEN`` (the axis pointing up on screen) when present.
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ def read_c3d(path: str | Path, *, zeros_are_gaps: bool = True) -> MarkerCapture:
             point_group = reader.get("POINT")
             units_param = point_group.get("UNITS") if point_group is not None else None
             units = units_param.string_value.strip() if units_param is not None else ""
+            screen = reader.get_screen_axis()
         except InputError:
             raise
         except Exception as exc:  # the library raises assorted errors on foreign bytes
@@ -104,6 +106,10 @@ def read_c3d(path: str | Path, *, zeros_are_gaps: bool = True) -> MarkerCapture:
     if unnamed:
         log.warning("%s: %d point(s) have no label; named marker<N>", path, len(unnamed))
     names = check_names(names, path)
+    up_axis = None
+    if screen:
+        vertical = str(screen[1]).strip().upper().lstrip("+-")
+        up_axis = vertical if vertical in ("Y", "Z") else None
 
     data = np.stack(points)  # (T, M, 5): x y z residual cameras
     xyz = data[:, :, :3]
@@ -120,6 +126,7 @@ def read_c3d(path: str | Path, *, zeros_are_gaps: bool = True) -> MarkerCapture:
         units=units,
         meters_per_unit=mpu,
         source=path,
+        up_axis=up_axis,
     )
 
 
@@ -137,6 +144,8 @@ def write_c3d(path: str | Path, capture: MarkerCapture) -> None:
         frames.append((pts, np.array([])))
     writer.add_frames(frames)
     writer.set_start_frame(int(capture.frames[0]))
+    if capture.up_axis in ("Y", "Z"):
+        writer.set_screen_axis(X="+X", Y=f"+{capture.up_axis}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         with path.open("wb") as handle:

@@ -39,7 +39,8 @@ class MarkerCapture:
     names (M,) marker labels; points (T, M, 3) float64 in the file's units (entries where ``valid`` is False are
     0 and must not be used); valid (T, M) bool (False in gaps); frames (T,) int frame numbers of the file
     (consecutive at ``rate``); rate capture rate in Hz; units the file's length units and meters_per_unit their
-    size; source the file read.
+    size; source the file read; up_axis "Y"/"Z" when the file says which axis is up (C3D POINT:Y_SCREEN),
+    else None.
     """
 
     names: tuple[str, ...]
@@ -50,6 +51,7 @@ class MarkerCapture:
     units: str
     meters_per_unit: float
     source: Path
+    up_axis: str | None = None
 
     @property
     def n_frames(self) -> int:

@@ -126,6 +126,8 @@ def live_link_take_layer(
         layer.startTimeCode = float(codes[0])
         layer.endTimeCode = float(codes[-1])
         layer.documentation = f"Live Link Face take {take.source.name} imported by usdretarget {_version()}"
+        layer.pseudoRoot.SetInfo("metersPerUnit", 0.01)  # no geometry: USD's fallback units, authored explicitly
+        layer.pseudoRoot.SetInfo("upAxis", "Y")
         layer.customLayerData = {
             "startTimecode": take.start_timecode,
             "liveLinkFace": {
@@ -204,7 +206,7 @@ def marker_capture_layer(
     """An anonymous layer holding ``capture`` as one marker set (UsdGeom.Points with MocapMarkersAPI).
 
     timeCodesPerSecond = the capture rate; time codes are the file's frame numbers, or start + frame index when
-    ``start`` is given.  metersPerUnit = the file's units (points are stored in those units), written through
+    ``start`` is given.  upAxis: ``up_axis``, else the file's (C3D screen axis), else Y.  metersPerUnit = the file's units (points are stored in those units), written through
     :func:`usdretarget.usd.markers.write_markers`.
     """
     from usdretarget.usd.markers import MarkerSet, write_markers
@@ -222,8 +224,10 @@ def marker_capture_layer(
         layer.framesPerSecond = float(capture.rate)
         layer.startTimeCode = float(times[0])
         layer.endTimeCode = float(times[-1])
-        if up_axis:
-            layer.pseudoRoot.SetInfo("upAxis", up_axis)
+        axis = up_axis or capture.up_axis
+        if not axis:
+            log.info("%s: the file does not say which axis is up; upAxis Y written (use --up-axis)", capture.source)
+        layer.pseudoRoot.SetInfo("upAxis", axis or "Y")
         layer.pseudoRoot.SetInfo("metersPerUnit", float(capture.meters_per_unit))
         layer.customLayerData = {
             "capture": {
