@@ -174,3 +174,15 @@ def test_import_marker_csv(tmp_path, capsys):
     trc = tmp_path / "x.trc"
     write_trc(trc, _capture())
     assert main(["import-c3d", str(trc), "--out", str(out), "--units", "cm"]) == 2
+
+
+@needs_markers
+def test_imported_layers_pass_check(tmp_path):
+    pytest.importorskip("usdretarget.commands.check", reason="check command not built")
+    llf = tmp_path / "take.usda"
+    assert main(["import-llf", str(_llf(tmp_path)), "--out", str(llf)]) == 0
+    assert main(["check", str(llf)]) == 0
+    write_trc(tmp_path / "cap.trc", _capture())
+    trc = tmp_path / "cap.usda"
+    assert main(["import-c3d", str(tmp_path / "cap.trc"), "--out", str(trc)]) == 0
+    assert main(["check", str(trc)]) == 0
