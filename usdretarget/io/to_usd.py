@@ -22,7 +22,6 @@ carry no weight samples: readers must consult ``retarget:valid`` (interpolation 
 from __future__ import annotations
 
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
@@ -64,21 +63,19 @@ def take_time_codes(take: LiveLinkTake, fps: float = 30.0, start: float = 0.0, *
 
 
 def save_layer_atomic(layer: Sdf.Layer, out: str | Path) -> Path:
-    """Export ``layer`` to a temporary file beside ``out`` and rename it over ``out`` (same format by suffix)."""
+    """Export ``layer`` to a temporary file beside ``out`` and rename it over ``out`` (format by suffix), through
+    :func:`usdretarget.usd.output.atomic_export`; a bad suffix or a missing folder -> InputError."""
+    from usdretarget.usd.output import atomic_export
+
     out = Path(out)
     if out.suffix not in (".usda", ".usdc", ".usd"):
         raise InputError(f"{out}: output must end in .usda, .usdc or .usd")
     if not out.parent.is_dir():
         raise InputError(f"{out}: output folder {out.parent} does not exist")
-    tmp = out.with_name(f".{out.stem}.tmp{os.getpid()}{out.suffix}")
     try:
-        if not layer.Export(str(tmp)):
-            raise InputError(f"{out}: could not write the layer")
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return out
+        return atomic_export([(layer, out)])[0]
+    except OSError as exc:
+        raise InputError(f"{out}: could not write the layer ({exc})") from None
 
 
 def _prim_name(name: str) -> str:
