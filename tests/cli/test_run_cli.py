@@ -147,3 +147,18 @@ def test_progress_only_on_a_tty(monkeypatch):
     with Progress(3, "training", stream=quiet) as bar:
         bar.update(3)
     assert quiet.getvalue() == ""
+
+
+def test_labels_layer_beside_the_shot_is_composed(shot, capsys):
+    # SHOT_labels.usda (written by `usdretarget label`) deactivates some labels: the run sees fewer pairs
+    labels = shot.with_name("shot_labels.usda")
+    labels.write_text('#usda 1.0\n(\n    timeCodesPerSecond = 24\n)\n\nover "Correspondences"\n{\n'
+                      '    over "Label_01" (\n        active = false\n    )\n    {\n    }\n'
+                      '    over "Label_02" (\n        active = false\n    )\n    {\n    }\n}\n')
+    before = labels.read_bytes()
+    assert main(["-q", "run", str(shot), "--no-progress"]) == 0
+    assert "14 labelled pairs" in capsys.readouterr().out
+    assert labels.read_bytes() == before
+    assert main(["-q", "run", str(shot), "--no-progress", "--no-labels"]) == 0
+    assert "16 labelled pairs" in capsys.readouterr().out
+    assert main(["-q", "run", str(shot), "--labels", str(shot.with_name("nope.usda"))]) == 2

@@ -13,6 +13,9 @@ def add_run_options(p) -> None:
                    help="RetargetGraph prim path in the shot, or a .usda file holding the graph "
                         "(default: the shot's only RetargetGraph)")
     p.add_argument("--out", metavar="DIR", help="folder for the output layers (default: beside the shot)")
+    p.add_argument("--labels", metavar="FILE",
+                   help="labels layer composed over the shot (default: SHOT_labels.usda beside the shot, if any)")
+    p.add_argument("--no-labels", action="store_true", help="do not compose the shot's labels layer")
     p.add_argument("--no-progress", action="store_true", help="never show progress bars")
 
 
@@ -38,8 +41,9 @@ def execute(shot, args) -> int:
     from usdretarget.progress import progress_enabled
 
     try:
+        labels = False if getattr(args, "no_labels", False) else getattr(args, "labels", None)
         summary = run_shot(shot, graph=getattr(args, "graph", None), out_dir=getattr(args, "out", None),
-                           progress=not getattr(args, "no_progress", False) and progress_enabled())
+                           progress=not getattr(args, "no_progress", False) and progress_enabled(), labels=labels)
     except ExecutionError as exc:
         log.error("%s", exc)
         return 1

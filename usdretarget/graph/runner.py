@@ -55,15 +55,20 @@ class RunSummary:
         return "\n".join(lines)
 
 
-def open_shot(shot: str | os.PathLike, graph: str | None = None):
+def open_shot(shot: str | os.PathLike, graph: str | None = None, *, labels=None):
     """``(stage, graph_prim_path)`` for a shot and an optional ``graph`` (a prim path, or a .usd file that holds
-    the graph; the file is added to the session layer so its relationships resolve against the shot)."""
+    the graph; the file is added to the session layer so its relationships resolve against the shot).
+
+    ``labels``: the shot's labels layer is composed in the session layer like ``usdretarget label`` does
+    (None: ``SHOT_labels.usda`` beside the shot when it exists; a path: that layer; False: none).
+    """
     from pxr import Sdf
 
     from usdretarget.graph.usd_graph import GRAPH_TYPE, resolve_graph_path
-    from usdretarget.usd.output import open_layer, open_stage
+    from usdretarget.usd.labels import open_shot as open_with_labels
+    from usdretarget.usd.output import open_layer
 
-    stage = open_stage(shot, what="shot")
+    stage = open_with_labels(Path(shot), labels=labels)
     if graph and (not graph.startswith("/") or Path(graph).suffix in (".usd", ".usda", ".usdc")
                   or Path(graph).is_file()):
         graph_file = Path(graph)
@@ -89,19 +94,20 @@ def run_shot(
     registry: NodeRegistry | None = None,
     progress: bool = False,
     cache: dict | None = None,
+    labels=None,
 ) -> RunSummary:
     """Evaluate the shot's graph and write ``<shot>_retargeted.usda`` (+ the generated ``.usdc``).
 
     Validation happens before anything runs (InputError, nothing written); a failing node raises
     ExecutionError (nothing written: the output layers are committed only after the whole graph ran).
-    ``cache``: an in-memory result cache to share between runs in one process.
+    ``cache``: an in-memory result cache to share between runs in one process. ``labels``: see :func:`open_shot`.
     """
     from usdretarget.graph.usd_graph import read_graph
     from usdretarget.usd.output import OutputLayers
 
     start = time.perf_counter()
     shot = Path(shot)
-    stage, graph_path = open_shot(shot, graph)
+    stage, graph_path = open_shot(shot, graph, labels=labels)
     g = validate_graph(read_graph(stage, graph_path), registry or default_registry())
     with OutputLayers(shot, out_dir) as out:
         ctx = EvalContext(stage=stage, output=out, out_dir=str(out.out_dir), progress=progress,
