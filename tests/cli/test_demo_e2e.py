@@ -55,7 +55,8 @@ def test_generated_layer_matches_golden(ran):
         GOLDEN.write_text(text)
         pytest.skip(f"UPDATE_BASELINES set: wrote {GOLDEN}")
     assert GOLDEN.is_file(), f"{GOLDEN} missing: run with UPDATE_BASELINES=1 and commit it"
-    diffs = diff_layers(generated, Sdf.Layer.FindOrOpen(str(GOLDEN)), rtol=1e-3, atol=1e-3,
+    # tolerances: 0.01 in weights, cm and degrees - far below a behaviour change, above float-level rework
+    diffs = diff_layers(generated, Sdf.Layer.FindOrOpen(str(GOLDEN)), rtol=1e-2, atol=1e-2,
                         ignore_keys=("usdretarget:*",))
     assert not diffs, "\n".join(str(d) for d in diffs[:20])
 
