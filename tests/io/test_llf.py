@@ -141,6 +141,7 @@ def test_bad_inputs(tmp_path):
     _bad(tmp_path, [HEADER], "no data rows")
     _bad(tmp_path, ["a,b,c", "1,2,3"], "line 1: not a Live Link Face CSV")
     _bad(tmp_path, None, "binary", raw=b"\x00\x01\x02PK\x03")
+    _bad(tmp_path, [HEADER.replace(",", ";")], "semicolon-separated")
     _bad(tmp_path, None, "not UTF-8", raw=b"Timecode,\xff\xfe\n")
     renamed = HEADER.replace("JawOpen", "JawOpened")
     msg = _bad(tmp_path, [renamed] + good[1:], "missing column\\(s\\) JawOpen")

@@ -180,6 +180,8 @@ def read_live_link_face(path: str | Path) -> LiveLinkTake:
         lines.pop()
     if not lines:
         raise InputError(f"{path}: empty file (expected a Live Link Face CSV header)")
+    if lines[0].startswith("Timecode;") and "," not in lines[0]:
+        raise InputError(f"{path}: line 1: semicolon-separated; the Live Link Face CSV uses commas")
     order = _check_header(path, lines[0].split(","))
     rows = lines[1:]
     if not rows:
