@@ -186,3 +186,27 @@ def test_source_time_must_be_a_frame_with_every_marker_seen(tmp_path):
     with pytest.raises(InputError, match="time 1.5 is not a frame of /Library/Poses"):
         e.add(13, 1.5)
     assert e.add(13, 1) == "/Correspondences/Label_03"
+
+
+def test_label_on_an_imported_take_refuses_lost_tracking_rows(tmp_path):
+    """ARKit curves as the source ("mocap"): a frame where Live Link lost tracking cannot be labelled."""
+    from pxr import Usd
+
+    from usdretarget.io.llf import EXPECTED_HEADER, read_live_link_face
+    from usdretarget.io.to_usd import write_live_link_take
+
+    rows = [",".join(EXPECTED_HEADER)]
+    for i in range(6):
+        tc = f"10:00:00:{2 * i:02d}.000"
+        rows.append(f"{tc},0" if i == 3 else ",".join([tc, "61"] + ["0.5"] * 61))
+    (tmp_path / "take.csv").write_text("\n".join(rows) + "\n")
+    write_live_link_take(read_live_link_face(tmp_path / "take.csv"), tmp_path / "take.usda", start=1)
+    shot = tmp_path / "shot.usda"
+    stage = Usd.Stage.CreateNew(str(shot))
+    stage.SetTimeCodesPerSecond(30)
+    stage.GetRootLayer().subLayerPaths = ["./take.usda"]
+    stage.GetRootLayer().Save()
+    e = LabelEditor(shot)
+    with pytest.raises(InputError, match="no data at frame 4 .*tracking was lost"):
+        e.add(4, 1, source="/take/Skel/Anim", pose_animation="/take/Skel/Anim")
+    assert e.add(5, 1, source="/take/Skel/Anim", pose_animation="/take/Skel/Anim") == "/Correspondences/Label_01"

@@ -268,6 +268,10 @@ class LabelEditor:
             prim.IsA(UsdSkel.Animation) or prim.IsA(UsdGeom.PointBased) or prim.HasAPI("MocapMarkersAPI")
         ):
             log.warning("%s: source %s is neither a marker set nor a SkelAnimation", where, path)
+        flag = prim.GetAttribute("retarget:valid")
+        if what == "source" and flag and flag.HasAuthoredValue() and flag.Get(time) is False:
+            raise InputError(f"{where}: {path} has no data at frame {time:g} (retarget:valid is false: tracking "
+                             "was lost); label another frame")
         samples = _sample_times(prim)
         if samples.size:
             if not (samples[0] - 1e-6 <= time <= samples[-1] + 1e-6):
