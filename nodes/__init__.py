@@ -3,16 +3,17 @@
 
 One node per step, each a thin adapter over ``usdretarget.model`` / ``usdretarget.usd``:
 ReadMarkers -> StabilizeHead -> ReadCharacterParameters -> ReadCorrespondences -> Normalize -> BuildLLEPrior ->
-AlignInit -> TrainSGPLVM -> SourceMap -> TargetMap -> WriteAnimation (and CompletePose).
+AlignInit -> TrainSGPLVM -> SourceMap -> TargetMap -> WriteAnimation (and CompletePose; LoadModel in place of
+the training nodes to map a shot with a model trained elsewhere).
 """
 
-from usdretarget_nodes.learn import AlignInit, BuildLLEPrior, Normalize, TrainSGPLVM
+from usdretarget_nodes.learn import AlignInit, BuildLLEPrior, LoadModel, Normalize, TrainSGPLVM
 from usdretarget_nodes.mapping import CompletePose, SourceMap, TargetMap, WriteAnimation
 from usdretarget_nodes.scene import ReadCharacterParameters, ReadCorrespondences, ReadMarkers, StabilizeHead
 
 NODE_TYPES = (
     ReadMarkers, StabilizeHead, ReadCharacterParameters, ReadCorrespondences, Normalize, BuildLLEPrior, AlignInit,
-    TrainSGPLVM, SourceMap, TargetMap, CompletePose, WriteAnimation,
+    TrainSGPLVM, LoadModel, SourceMap, TargetMap, CompletePose, WriteAnimation,
 )
 
 __all__ = [cls.__name__ for cls in NODE_TYPES] + ["NODE_TYPES"]

@@ -37,3 +37,23 @@ def author_default_graph(stage, path: str = "/Graph", *, markers: str, correspon
                 connect={"animation": "TargetMap.animation", "character": "Character.character",
                          "variance": "TargetMap.variance", "stddev": "TargetMap.stddev"})
     return graph
+
+
+def author_mapping_graph(stage, path: str = "/Graph", *, markers: str, character: str, model_path: str,
+                         extra_parameters=(), mode: str = "online"):
+    """Define ``path`` as a RetargetGraph mapping a shot with an already trained model layer (no training)."""
+    graph = author_graph(stage, path)
+    p = f"{path}/"
+    author_node(stage, p + "ReadMarkers", N.ReadMarkers, rels={"markers": markers})
+    author_node(stage, p + "Stabilize", N.StabilizeHead, connect={"markers": "ReadMarkers.markers"})
+    author_node(stage, p + "Character", N.ReadCharacterParameters, rels={"animation": character},
+                values={"extraParameters": list(extra_parameters)})
+    author_node(stage, p + "Model", N.LoadModel, values={"modelPath": model_path})
+    author_node(stage, p + "SourceMap", N.SourceMap,
+                connect={"model": "Model.model", "markers": "Stabilize.markers", "transforms": "Stabilize.transforms"},
+                values={"mode": mode})
+    author_node(stage, p + "TargetMap", N.TargetMap, connect={"model": "Model.model", "latents": "SourceMap.latents"})
+    author_node(stage, p + "WriteAnimation", N.WriteAnimation,
+                connect={"animation": "TargetMap.animation", "character": "Character.character",
+                         "variance": "TargetMap.variance", "stddev": "TargetMap.stddev"})
+    return graph

@@ -180,6 +180,24 @@ class TrainSGPLVM(Node):
         return {"model": r}
 
 
+class LoadModel(Node):
+    type_name = "LoadModel"
+    version = 1
+    doc = "A trained model from a model layer (train once, map many shots)."
+    reads_scene = True  # its key covers the model's content
+    inputs = (Port("modelPath", "asset", required=True, doc="model layer written by TrainSGPLVM"),)
+    outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter"),)
+
+    def compute(self, ctx, modelPath):
+        from usdretarget.usd.model_io import load_retargeter
+
+        if not modelPath or not Path(modelPath).is_file():
+            raise InputError(f"{self.prim_path}.inputs:modelPath: model layer {modelPath or '(empty)'} not found")
+        r = load_retargeter(modelPath, meters_per_unit=1.0)  # the built-in nodes train on markers in meters
+        ctx.report("training", f"model loaded from {modelPath}")
+        return {"model": r}
+
+
 def assemble_retargeter(nx, ny, selection, prior, Z0, model, *, latent_dim, n_neighbors, n_unlabeled, max_iter,
                         theta3_max, random_state):
     """A fitted ``Retargeter`` from the step results (the attributes ``Retargeter.fit`` would set)."""
@@ -208,4 +226,4 @@ def assemble_retargeter(nx, ny, selection, prior, Z0, model, *, latent_dim, n_ne
     return r
 
 
-NODE_TYPES = (Normalize, BuildLLEPrior, AlignInit, TrainSGPLVM)
+NODE_TYPES = (Normalize, BuildLLEPrior, AlignInit, TrainSGPLVM, LoadModel)

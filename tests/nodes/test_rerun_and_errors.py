@@ -3,6 +3,7 @@
 import filecmp
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pxr import Sdf, Usd
 
@@ -26,7 +27,8 @@ def test_mapping_edit_reuses_training_in_memory(shot):
     cache = {}
     first = run(stage, cache)
     assert first.status["/Graph/Train"] in ("computed", "loaded")
-    stage.GetPrimAtPath("/Graph/SourceMap").GetAttribute("inputs:mode").Set("independent")
+    with Usd.EditContext(stage, stage.GetSessionLayer()):  # a per-run override; the files stay as they are
+        stage.GetPrimAtPath("/Graph/SourceMap").GetAttribute("inputs:mode").Set("independent")
     second = run(stage, cache)
     assert second.status["/Graph/Train"] == "cached"
     assert second.status["/Graph/SourceMap"] == "computed"
@@ -45,7 +47,8 @@ def test_fresh_process_reuses_model_layer_until_training_inputs_change(shot):
     assert abs(again.value("/Graph/TargetMap", "animation").values
                - first.value("/Graph/TargetMap", "animation").values).max() < 1e-12
     edited = Usd.Stage.Open(str(shot))
-    edited.GetPrimAtPath("/Graph/Train").GetAttribute("inputs:maxIter").Set(20)
+    with Usd.EditContext(edited, edited.GetSessionLayer()):
+        edited.GetPrimAtPath("/Graph/Train").GetAttribute("inputs:maxIter").Set(20)
     retrained = run(edited)
     assert retrained.status["/Graph/Train"] == "computed"
     from usdretarget.usd.model_io import read_model_layer
@@ -84,3 +87,24 @@ def test_sample_shot_is_small():
     from usdretarget.sample_stages.generate import default_dir
 
     assert sum(p.stat().st_size for p in Path(default_dir()).iterdir()) < 1_000_000
+
+
+def test_model_layer_maps_another_shot_without_training(shot, tmp_path):
+    """Train once (the sample graph), then map with a LoadModel graph from a separate file: same animation."""
+    from usdretarget.graph.runner import run_shot
+    from usdretarget_nodes.graphs import author_mapping_graph
+
+    trained = run(Usd.Stage.Open(str(shot)))
+    model = shot.parent / "shot_model.usdc"
+    graph_file = tmp_path / "map_only.usda"
+    gstage = Usd.Stage.CreateNew(str(graph_file))
+    author_mapping_graph(gstage, "/MapOnly", markers="/Actor/Markers", character="/Character/Anim",
+                         model_path=str(model), extra_parameters=("jawRotate",))
+    gstage.GetRootLayer().Save()
+    summary = run_shot(shot, graph=str(graph_file), out_dir=tmp_path / "out")
+    assert summary.graph == "/MapOnly" and "Train" not in " ".join(summary.result.status)
+    np.testing.assert_allclose(summary.result.value("/MapOnly/TargetMap", "animation").values,
+                               trained.value("/Graph/TargetMap", "animation").values, rtol=0, atol=1e-10)
+    with pytest.raises(InputError, match="/MapOnly/Model.inputs:modelPath"):
+        model.unlink()
+        run_shot(shot, graph=str(graph_file), out_dir=tmp_path / "out2")
