@@ -91,11 +91,16 @@ class SourceMap(Node):
                 raise InputError(f"{self.prim_path}: {exc}") from None
             bar.update(markers.n_frames)
         X_clean = nx.inverse_transform(res.X)
-        if nx.names is not None and tuple(nx.names) != tuple(f"{n}.{c}" for n in markers.names for c in "xyz"):
-            cleaned = None  # columns differ from the marker set's; only the latents are meaningful
+        cleaned = None  # only when the model's columns are whole markers (x, y, z in order)
+        if nx.names is None:
+            cleaned = replace(markers, points=X_clean.reshape(markers.n_frames, -1, 3), valid=np.ones_like(markers.valid))
         else:
-            cleaned = replace(markers, points=X_clean.reshape(markers.n_frames, -1, 3),
-                              valid=np.ones_like(markers.valid))
+            from usdretarget_nodes.types import coordinate_names
+
+            model_markers = tuple(dict.fromkeys(n.rsplit(".", 1)[0] for n in nx.names))
+            if coordinate_names(model_markers) == tuple(nx.names):
+                sub = markers.select(list(model_markers))
+                cleaned = replace(sub, points=X_clean.reshape(markers.n_frames, -1, 3), valid=np.ones_like(sub.valid))
         return {"latents": FrameLatents(res.Z, markers.times.copy(), markers.seconds.copy()), "cleaned": cleaned}
 
     def write(self, ctx, outputs, **inputs):
