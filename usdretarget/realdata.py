@@ -16,7 +16,7 @@ The paper's evaluation set-up on real recordings, as a complete USD shot:
 Everything lives in one marker set ``/Actor/Markers`` (30 fps time codes), in three blocks: the labelled frames
 at 1001.., the unlabelled test frames at 2001.., and the performance window (real timing from the take's
 timecodes) at 3001..  Layers written into ``out_dir``: shot.usda (root) sublayering graph.usda,
-correspondences.usda, actor.usda (centimetres) and character.usda.
+correspondences.usda, actor.usdc (centimetres) and character.usdc.
 """
 
 from __future__ import annotations
@@ -63,13 +63,14 @@ def facedata_root(path: str | Path | None = None) -> Path:
 @dataclass
 class TakeData:
     """One take prepared like the benchmark: valid rows only. times_s (T,), curves (T, 52) in target order,
-    markers (T, 3M) meters with noise, clean (T, 3M) meters without."""
+    markers (T, 3M) meters with noise, clean (T, 3M) meters without, ict_weights (T, S_ict) driving the face."""
 
     name: str
     times_s: np.ndarray
     curves: np.ndarray
     markers: np.ndarray
     clean: np.ndarray
+    ict_weights: np.ndarray
 
 
 @dataclass
@@ -78,7 +79,8 @@ class RealShot:
 
     performance_times (N,) stage time codes of the window's frames; performance_rows (N,) their rows in the
     test take; truth (N, 52) the recorded curves there (target order); scored (N,) False for rows also used as
-    unlabelled data; label_rows / unlabeled_source_rows / unlabeled_target_rows the draw.
+    unlabelled data; marker_names and valid (N, M) the performance's marker validity; mean_pose (52,) the mean
+    of the training poses (the benchmark's "mean" baseline); label_rows / unlabeled_source_rows / unlabeled_target_rows the draw.
     """
 
     folder: Path
@@ -94,6 +96,9 @@ class RealShot:
     unlabeled_source_rows: np.ndarray
     unlabeled_target_rows: np.ndarray
     character_anim: str
+    marker_names: tuple[str, ...] = ()
+    valid: np.ndarray | None = None
+    mean_pose: np.ndarray | None = None
     settings: dict = field(default_factory=dict)
 
 
@@ -146,12 +151,13 @@ def load_take(root: Path, take: str, rig, ids: np.ndarray, names: tuple[str, ...
     times, curves = t.times_s[keep], t.weights[keep]
     A = arkit_to_ict_map().matrix(t.curve_names, rig.names)
     inb = {rig.names.index(n): subs for n, subs in rig.inbetweens.items()}
-    P = marker_trajectories(rig.neutral, rig.offsets, curves @ A, ids, inbetweens=inb) * float(rig.meters_per_unit)
+    W = curves @ A
+    P = marker_trajectories(rig.neutral, rig.offsets, W, ids, inbetweens=inb) * float(rig.meters_per_unit)
     clean = P.reshape(P.shape[0], -1)
     rng = np.random.default_rng(_take_seed(take))
     X = clean + rng.normal(scale=noise_m, size=clean.shape)
     order = [t.curve_names.index(n) for n in names]
-    return TakeData(take, times, curves[:, order], X, clean)
+    return TakeData(take, times, curves[:, order], X, clean, W)
 
 
 def make_draw(n_label: int, n_test: int, n_pose: int, *, draw: int = 0, max_labels: int = 40,
@@ -206,12 +212,23 @@ def build_real_shot(
     latent_dim: int = 8,
     n_neighbors: int = 8,
     mode: str = "online",
+    n_rigid: int = 0,
+    head_rotation_deg: float = 0.0,
+    head_translation_m: float = 0.0,
+    occlusion_rate_hz: float = 0.0,
+    occlusion_duration_s: float = 0.5,
 ) -> RealShot:
     """Write the real-data shot into ``out_dir`` (created) and return what it holds (see the module docstring).
 
     The draw equals the benchmark's ``make_draws(n_draws > draw, ..., max_labels, n_unlabeled, seed)[draw]``;
     the graph's random state is ``seed + draw`` as the benchmark's models'.  ``performance`` selects the rows of
     the test take's valid frames that form the performance to retarget.
+
+    A harder capture (off by default, which keeps the benchmark's exact markers): ``n_rigid`` extra markers on
+    ICT's ``facedata:rigidVertices`` (flagged rigid, so the graph stabilises the head), smooth rigid head motion
+    (``head_rotation_deg`` / ``head_translation_m``) over the whole marker set, and occlusion bursts in the
+    performance block (``occlusion_rate_hz`` per marker, mean ``occlusion_duration_s``; labelled and unlabelled
+    frames stay complete because training needs every marker). One seed (``seed + draw``) draws them all.
     """
     from pxr import Sdf
 
@@ -244,21 +261,55 @@ def build_real_shot(
         PERFORMANCE_START + (test.times_s[perf_rows] - test.times_s[perf_rows[0]]) * FPS,
     ])
     X = np.vstack([lab.markers[label_rows], test.markers[unl_src], test.markers[perf_rows]])
-    marker_names = tuple([f"landmark{k:02d}" for k in range(68)] + [f"face{k:02d}" for k in range(M - 68)])
-    actor = _new_stage(out / "actor.usda", f"Virtual markers on the ICT face: labelled frames of {LABEL_TAKE} at "
+    points = X.reshape(-1, M, 3)
+    valid = np.ones(points.shape[:2], dtype=bool)
+    marker_names = [f"landmark{k:02d}" for k in range(68)] + [f"face{k:02d}" for k in range(M - 68)]
+    rigid_names: tuple[str, ...] = ()
+    rng = np.random.default_rng([seed + draw, 4])
+    if n_rigid:
+        from usdretarget.usd.virtual_markers import farthest_point_sample, marker_trajectories, vertex_set
+
+        ict_stage = _open(root / ICT_RIG)
+        rigid_ids = np.setdiff1d(vertex_set(ict_stage, rig.mesh_path, "facedata:rigidVertices"), ids)
+        rigid_ids = farthest_point_sample(rig.neutral, n_rigid, candidates=rigid_ids)
+        W = np.vstack([lab.ict_weights[label_rows], test.ict_weights[unl_src], test.ict_weights[perf_rows]])
+        R = marker_trajectories(rig.neutral, rig.offsets, W, rigid_ids) * float(rig.meters_per_unit)
+        R = R + rng.normal(scale=noise_m, size=R.shape)
+        points = np.concatenate([points, R], axis=1)
+        valid = np.ones(points.shape[:2], dtype=bool)
+        rigid_names = tuple(f"rigid{k:02d}" for k in range(n_rigid))
+        marker_names += list(rigid_names)
+    if head_rotation_deg > 0 or head_translation_m > 0:
+        from usdretarget.usd.virtual_markers import apply_transforms, head_motion
+
+        if len(rigid_names) < 3:
+            raise InputError("head motion needs n_rigid >= 3 rigid markers for the graph to stabilise the head")
+        pivot = rig.neutral[ids].mean(0) * float(rig.meters_per_unit)
+        H = head_motion(times / FPS, rotation_deg=head_rotation_deg, translation_m=head_translation_m,
+                        pivot_m=pivot, random_state=rng.integers(2**32))
+        points = apply_transforms(points, H)
+    if occlusion_rate_hz > 0:
+        from usdretarget.usd.virtual_markers import occlusion_mask
+
+        n_perf = perf_rows.size
+        valid[-n_perf:] = occlusion_mask(n_perf, points.shape[1], rate_hz=occlusion_rate_hz,
+                                         mean_duration_s=occlusion_duration_s, frame_rate=FPS,
+                                         random_state=rng.integers(2**32))
+        points = np.where(valid[:, :, None], points, 0.0)
+    actor = _new_stage(out / "actor.usdc", f"Virtual markers on the ICT face: labelled frames of {LABEL_TAKE} at "
                        f"{LABEL_START:g}.., unlabelled frames of {test_take} at {UNLABELED_START:g}.., the "
                        f"performance ({test_take}) at {PERFORMANCE_START:g}..", 0.01)
     actor.SetDefaultPrim(actor.DefinePrim("/Actor", "Xform"))
     actor.SetStartTimeCode(float(times[0]))
     actor.SetEndTimeCode(float(times[-1]))
-    ms = MarkerSet(names=marker_names, points=X.reshape(-1, M, 3), valid=np.ones((X.shape[0], M), bool), times=times,
-                   time_codes_per_second=FPS, prim_path=MARKERS_PATH, capture_rate=FPS,
+    ms = MarkerSet(names=tuple(marker_names), points=points, valid=valid, times=times, time_codes_per_second=FPS,
+                   prim_path=MARKERS_PATH, rigid_names=rigid_names, capture_rate=FPS,
                    source=f"virtual markers, facedata {test_take}")
     write_markers(actor.GetRootLayer(), MARKERS_PATH, ms, meters_per_unit=0.01)
     actor.GetRootLayer().Save()
 
     # ---- character: the MakeHuman head by reference, pose library, existing animation
-    char = _new_stage(out / "character.usda", "The MakeHuman head (referenced from facedata), its pose library "
+    char = _new_stage(out / "character.usdc", "The MakeHuman head (referenced from facedata), its pose library "
                       f"(label poses of {LABEL_TAKE}) and existing animation ({POSE_TAKE} poses).", 0.1)
     prim = char.DefinePrim(CHARACTER_PATH, "SkelRoot")
     char.SetDefaultPrim(prim)
@@ -293,7 +344,8 @@ def build_real_shot(
     # ---- graph (the standard nodes; no head stabilisation: virtual markers have no head motion)
     graph = _new_stage(out / "graph.usda", "Retarget graph of the real-data shot.", 0.1)
     _author_graph(graph, anim_path=anim_path, random_state=seed + draw, latent_dim=latent_dim,
-                  n_neighbors=n_neighbors, n_unlabeled=n_unlabeled, max_iter=max_iter, mode=mode)
+                  n_neighbors=n_neighbors, n_unlabeled=n_unlabeled, max_iter=max_iter, mode=mode,
+                  stabilize=bool(rigid_names))
     graph.SetDefaultPrim(graph.GetPrimAtPath(GRAPH_PATH))
     graph.GetRootLayer().Save()
 
@@ -302,11 +354,13 @@ def build_real_shot(
     shot.SetStartTimeCode(float(times[0]))
     shot.SetEndTimeCode(float(times[-1]))
     shot.GetRootLayer().defaultPrim = CHARACTER_PATH.strip("/")
-    shot.GetRootLayer().subLayerPaths = ["./graph.usda", "./correspondences.usda", "./actor.usda", "./character.usda"]
+    shot.GetRootLayer().subLayerPaths = ["./graph.usda", "./correspondences.usda", "./actor.usdc", "./character.usdc"]
     shot.GetRootLayer().customLayerData = {"facedata": {
         "testTake": test_take, "labelTake": LABEL_TAKE, "poseTake": POSE_TAKE, "nLabels": int(label_rows.size),
         "nUnlabeled": int(n_unlabeled), "draw": int(draw), "seed": int(seed), "noiseM": float(noise_m),
-        "performanceFirstRow": int(perf_rows[0]), "performanceFrames": int(perf_rows.size)}}
+        "performanceFirstRow": int(perf_rows[0]), "performanceFrames": int(perf_rows.size), "rigidMarkers": int(n_rigid),
+        "headRotationDeg": float(head_rotation_deg), "headTranslationM": float(head_translation_m),
+        "occlusionRateHz": float(occlusion_rate_hz)}}
     shot.GetRootLayer().Save()
 
     scored = ~np.isin(perf_rows, unl_src)
@@ -315,14 +369,18 @@ def build_real_shot(
         performance_times=times[-perf_rows.size:], performance_rows=perf_rows, truth=test.curves[perf_rows],
         scored=scored, label_rows=label_rows, unlabeled_source_rows=unl_src, unlabeled_target_rows=unl_tgt,
         character_anim=anim_path,
+        marker_names=tuple(marker_names), valid=valid[-perf_rows.size:],
+        mean_pose=np.vstack([lab.curves[label_rows], pose.curves[unl_tgt]]).mean(axis=0),
         settings={"max_iter": max_iter, "latent_dim": latent_dim, "n_neighbors": n_neighbors, "mode": mode,
                   "random_state": seed + draw, "n_unlabeled": n_unlabeled},
     )
 
 
-def _author_graph(stage, *, anim_path, random_state, latent_dim, n_neighbors, n_unlabeled, max_iter, mode) -> None:
-    """The project's standard graph (usdretarget_nodes.graphs.author_default_graph) with two changes: no head
-    stabilisation (markers wired straight from ReadMarkers) and the MakeHuman visemes excluded."""
+def _author_graph(stage, *, anim_path, random_state, latent_dim, n_neighbors, n_unlabeled, max_iter, mode,
+                  stabilize) -> None:
+    """The project's standard graph (usdretarget_nodes.graphs.author_default_graph) with the MakeHuman visemes
+    excluded, one scale for the target (as the benchmark), and, without rigid markers, no head stabilisation
+    (markers wired straight from ReadMarkers)."""
     import usdretarget_nodes as N
     from usdretarget.graph.usd_graph import author_node
     from usdretarget_nodes.graphs import author_default_graph
@@ -333,6 +391,8 @@ def _author_graph(stage, *, anim_path, random_state, latent_dim, n_neighbors, n_
                          per_column_y=False)
     p = f"{GRAPH_PATH}/"
     author_node(stage, p + "Character", N.ReadCharacterParameters, values={"exclude": ["viseme_*"]})
+    if stabilize:
+        return
     author_node(stage, p + "Correspondences", N.ReadCorrespondences, connect={"markers": "ReadMarkers.markers"})
     source_map = author_node(stage, p + "SourceMap", N.SourceMap, connect={"markers": "ReadMarkers.markers"})
     source_map.RemoveProperty("inputs:transforms")

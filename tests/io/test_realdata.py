@@ -59,3 +59,20 @@ def test_real_shot_runs_and_matches_the_benchmark(facedata, tmp_path, monkeypatc
     Y_bench = np.clip(model.predict(T.markers[:100], times=T.times_s[:100]), 0.0, 1.0)  # the run clamps weights
     assert abs(rms(Y_run, truth) - rms(Y_bench, truth)) < 0.02 * rms(Y_bench, truth)
     assert np.abs(Y_run - Y_bench).max() < 0.05
+
+
+def test_real_shot_with_head_motion_and_occlusions(facedata, tmp_path, monkeypatch):
+    """The harder capture: rigid markers, head motion (stabilised by the graph) and occlusion bursts."""
+    from usdretarget.cli import main
+    from usdretarget.realdata import build_real_shot, read_retargeted
+
+    shot = build_real_shot(tmp_path / "hard", facedata=facedata, performance=slice(0, 100), n_rigid=6,
+                           head_rotation_deg=4.0, head_translation_m=0.02, occlusion_rate_hz=0.3)
+    assert len(shot.marker_names) == 114 and not shot.valid.all()
+    monkeypatch.chdir(shot.folder)
+    assert main(["-q", "run", str(shot.shot)]) == 0
+    Y = read_retargeted(shot)
+    sc = shot.scored
+    rms = float(np.sqrt(np.mean((Y[sc] - shot.truth[sc]) ** 2)))
+    rms_mean = float(np.sqrt(np.mean((shot.mean_pose - shot.truth[sc]) ** 2)))
+    assert rms < 0.85 * rms_mean
