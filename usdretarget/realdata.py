@@ -412,16 +412,22 @@ def read_retargeted(shot: RealShot, output: str | Path | None = None) -> np.ndar
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m usdretarget.realdata OUT_DIR [TEST_TAKE]``: write the shot; prints nothing, logs the path."""
-    import sys
+    """``python -m usdretarget.realdata OUT_DIR [--take S07-001] [--labels 20] [--frames 300] [--hard]``."""
+    import argparse
 
-    argv = sys.argv[1:] if argv is None else argv
-    if not argv:
-        sys.stderr.write("usage: python -m usdretarget.realdata OUT_DIR [TEST_TAKE]\n")
-        return 2
-    logging.basicConfig(level=logging.INFO)
-    shot = build_real_shot(argv[0], test_take=argv[1] if len(argv) > 1 else "S07-001")
-    log.info("wrote %s", shot.shot)
+    parser = argparse.ArgumentParser(prog="python -m usdretarget.realdata", description=__doc__.split("\n")[0])
+    parser.add_argument("out_dir")
+    parser.add_argument("--take", default="S07-001", help="test take (default S07-001)")
+    parser.add_argument("--labels", type=int, default=20, help="labelled pairs (default 20)")
+    parser.add_argument("--frames", type=int, default=300, help="performance frames (default 300; 0: the whole take)")
+    parser.add_argument("--draw", type=int, default=0, help="random draw of the benchmark protocol (default 0)")
+    parser.add_argument("--hard", action="store_true", help="6 rigid markers, head motion and occlusion bursts")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    hard = dict(n_rigid=6, head_rotation_deg=4.0, head_translation_m=0.02, occlusion_rate_hz=0.3) if args.hard else {}
+    shot = build_real_shot(args.out_dir, test_take=args.take, n_labels=args.labels, draw=args.draw,
+                           performance=slice(0, args.frames or None), **hard)
+    log.info("wrote %s: run it with `usdretarget run %s`", shot.shot, shot.shot)
     return 0
 
 
