@@ -210,3 +210,19 @@ def test_label_on_an_imported_take_refuses_lost_tracking_rows(tmp_path):
     with pytest.raises(InputError, match="no data at frame 4 .*tracking was lost"):
         e.add(4, 1, source="/take/Skel/Anim", pose_animation="/take/Skel/Anim")
     assert e.add(5, 1, source="/take/Skel/Anim", pose_animation="/take/Skel/Anim") == "/Correspondences/Label_01"
+
+
+def test_authored_labels_reach_the_correspondence_reader(shot):
+    """What the graph reads (usd.correspondences) sees the labels layer's additions and removals."""
+    from usdretarget.usd.correspondences import read_correspondences
+
+    e = LabelEditor(shot)
+    e.add(30, 4)
+    e.remove(["Label_01"])
+    e.save()
+    corr = read_correspondences(open_shot(shot), "/Correspondences")
+    got = sorted((lab.path, lab.source_path, lab.source_time, lab.pose_animation_path, lab.pose_time) for lab in corr.labels)
+    assert got == [
+        ("/Correspondences/Label_02", "/Actor/Markers", 20.0, "/Library/Poses", 2.0),
+        ("/Correspondences/Label_03", "/Actor/Markers", 30.0, "/Library/Poses", 4.0),
+    ]
