@@ -111,3 +111,9 @@ def test_usdskel_deformation_matches_numpy_deformer(ran, time):
     ours = deform(rig, rig.weights_from(list(names), anim_weights))
     np.testing.assert_allclose(ours, usd_points, rtol=0, atol=1e-4)
     assert np.abs(ours - rig.neutral).max() > 0.05  # the face really moves at these times
+
+
+def test_sample_and_output_pass_usdretarget_check(ran, capsys):
+    folder = ran[0]
+    for name in USER_LAYERS + ("shot_retargeted.usda", "shot_retarget.usdc", "shot_model.usdc"):
+        assert main(["-q", "check", str(folder / name)]) == 0, capsys.readouterr()

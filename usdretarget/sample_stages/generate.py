@@ -114,6 +114,7 @@ def write_actor(folder: Path, take: dict) -> None:
             valid_attr.Set(Vt.BoolArray(take["valid"][t].tolist()), tc)
     stage.SetStartTimeCode(START)
     stage.SetEndTimeCode(START + N_FRAMES - 1)
+    stage.SetDefaultPrim(stage.GetPrimAtPath("/Actor"))
     stage.GetRootLayer().Save()
 
 
@@ -230,6 +231,7 @@ def write_character(folder: Path) -> None:
     _define_anim(stage, "/Library/PreviousShot", "Existing animation of the character (its previous shot).")
     _param_values(stage, "/Library/PreviousShot", np.arange(START, START + PREVIOUS_FRAMES),
                   face.character_response(previous_weights()))
+    stage.SetDefaultPrim(root.GetPrim())
     stage.GetRootLayer().Save()
 
 
@@ -251,6 +253,7 @@ def write_correspondences(folder: Path) -> None:
     prev = stage.DefinePrim("/Correspondences/PreviousShot", "RetargetUnlabeledSource")
     prev.CreateRelationship("source").SetTargets([Sdf.Path("/Library/PreviousShot")])
     prev.CreateAttribute("sampleCount", Sdf.ValueTypeNames.Int).Set(0)
+    stage.SetDefaultPrim(stage.GetPrimAtPath("/Correspondences"))
     stage.GetRootLayer().Save()
 
 
@@ -262,6 +265,7 @@ def write_graph(folder: Path) -> None:
         stage, GRAPH_PATH, markers=MARKERS_PATH, correspondences="/Correspondences", character=CHARACTER_ANIM,
         extra_parameters=(face.JAW_PARAMETER,), model_path=f"./{MODEL_FILE}",
     )
+    stage.SetDefaultPrim(stage.GetPrimAtPath(GRAPH_PATH))
     stage.GetRootLayer().Save()
 
 
@@ -272,6 +276,7 @@ def write_shot(folder: Path) -> Path:
     stage.SetStartTimeCode(START)
     stage.SetEndTimeCode(START + N_FRAMES - 1)
     stage.GetRootLayer().subLayerPaths = ["./graph.usda", "./correspondences.usda", "./actor.usda", "./character.usda"]
+    stage.GetRootLayer().defaultPrim = "Character"  # the deliverable: the animated character
     stage.GetRootLayer().Save()
     return folder / f"{SHOT_NAME}.usda"
 
