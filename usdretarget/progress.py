@@ -36,6 +36,7 @@ class Progress:
         self.n = 0
         self._start = time.perf_counter()
         self._last = 0.0
+        self._drawn = -1
         self.postfix = ""
 
     def update(self, n: int = 1, postfix: str | None = None) -> None:
@@ -50,6 +51,7 @@ class Progress:
             self._draw(now)
 
     def _draw(self, now: float) -> None:
+        self._drawn = self.n
         elapsed = now - self._start
         if self.total:
             frac = min(self.n / self.total, 1.0)
@@ -65,7 +67,8 @@ class Progress:
 
     def close(self) -> None:
         if self.enabled:
-            self._draw(time.perf_counter())
+            if self._drawn != self.n:
+                self._draw(time.perf_counter())
             self.stream.write("\n")
             self.stream.flush()
             self.enabled = False
