@@ -162,3 +162,16 @@ def test_labels_layer_beside_the_shot_is_composed(shot, capsys):
     assert main(["-q", "run", str(shot), "--no-progress", "--no-labels"]) == 0
     assert "16 labelled pairs" in capsys.readouterr().out
     assert main(["-q", "run", str(shot), "--labels", str(shot.with_name("nope.usda"))]) == 2
+
+
+def test_node_failure_exit_1_nothing_written(shot, monkeypatch, capsys):
+    import usdretarget_nodes.mapping as mapping
+
+    def boom(self, ctx, model, latents):
+        raise RuntimeError("simulated failure")
+
+    monkeypatch.setattr(mapping.TargetMap, "compute", boom)
+    assert main(["run", str(shot), "--no-progress"]) == 1
+    assert "/Graph/TargetMap (TargetMap) failed: simulated failure" in capsys.readouterr().err
+    assert not (shot.parent / "shot_retargeted.usda").exists()
+    assert not (shot.parent / "shot_retarget.usdc").exists()
