@@ -102,6 +102,35 @@ def test_total_energy_gradients_by_finite_differences(with_prior):
     assert np.isclose(parts[2], expected_prior)
 
 
+def test_weighted_prior_energy_and_gradient():
+    X, Y, l, _ = _problem()
+    prior = build_lle_prior(X, Y, l, n_neighbors=4)
+    rng = np.random.default_rng(5)
+    Z = rng.normal(size=(prior.n_latent, 2))
+    tx, ty = np.array([1.2, 0.8, 30.0]), np.array([0.9, 1.4, 60.0])
+    e1, g1, *_ , p1 = shared_energy(Z, tx, ty, X, Y, n_labeled=l, prior=prior)
+    e7, g7, *_ , p7 = shared_energy(Z, tx, ty, X, Y, n_labeled=l, prior=prior, prior_weight=7.0)
+    assert np.isclose(p7[2], 7.0 * p1[2]) and np.isclose(e7 - e1, 6.0 * p1[2])
+    assert np.allclose(g7 - g1, 6.0 * (prior.L @ Z))
+    num = _fd(lambda z: shared_energy(z, tx, ty, X, Y, n_labeled=l, prior=prior, prior_weight=7.0)[0], Z)
+    assert _rel_err(num, g7) < RTOL
+    ea = shared_energy(Z, tx, ty, X, Y, n_labeled=l, prior=prior, prior_weight="auto")[4][2]
+    assert np.isclose(ea, (X.shape[1] + Y.shape[1]) * p1[2])
+
+
+def test_train_records_the_prior_weight_and_checks_it():
+    X, Y, l, _ = _problem(l=8, m=30, n=30)
+    p = build_lle_prior(X, Y, l, n_neighbors=6)
+    Z0 = align_init(p, 2)
+    m = train(X, Y, Z0, n_labeled=l, prior=p, max_iter=20, prior_weight="auto")
+    assert m.info["prior_weight"] == X.shape[1] + Y.shape[1]
+    assert np.isclose(m.energy, shared_energy(m.Z, m.theta_x, m.theta_y, X, Y, n_labeled=l, prior=p,
+                                              prior_weight="auto")[0])
+    for bad in (0.0, -1.0, np.inf, "heavy", None):
+        with pytest.raises(ValueError, match="prior_weight"):
+            train(X, Y, Z0, n_labeled=l, prior=p, max_iter=5, prior_weight=bad)
+
+
 def test_lle_prior_gradient_by_finite_differences():
     X, Y, l, _ = _problem()
     prior = build_lle_prior(X, Y, l, n_neighbors=4)
