@@ -352,9 +352,10 @@ def train(
     callback optional ``callback(iteration, energy)`` after every iteration; returning True stops training.
     prior_weight  λ in E = NLL_X + NLL_Y + λ·½ tr(ZᵀLZ) (for prior=None: λ·‖Z‖²/2).  1 is the paper's energy
              [P]; "auto" = dx + dy [C] balances the prior against the likelihoods, which grow with the number of
-             data columns.  On the facedata protocol (dx 324, dy 52, 6 draws, RMS of 52 weights) λ = 300–1000
-             lowered the error against λ = 1 by 8–13 % at 10/20/40 labels (0.135→0.124, 0.123→0.115,
-             0.123→0.107) and put the semi-supervised model 9–11 % below the supervised one (at λ = 1: 0–3 %).
+             data columns.  On the facedata protocol (dx 324, dy 52, 6 paired draws, RMS of 52 weights, independent
+             mapping) "auto" (376) lowered the error against λ = 1 by 10 / 4 / 9 % at 10 / 20 / 40 labels
+             (0.135→0.122, 0.123→0.119, 0.123→0.112) and put the semi-supervised model 11 / 7 / 7 % below the
+             supervised one (at λ = 1: 1.5 / 3 / −2 %); λ = 300–1000 did about as well.
     parallel evaluate the Y-GP in a second thread beside the X-GP (both single-threaded BLAS) [C]; None = when
              the machine has at least 2 CPUs.  The arithmetic is the same either way (identical results).
 
