@@ -187,6 +187,7 @@ def _gp_data(D=None, DDt=None, d=None) -> GPData:
     return GPData.from_gram(check_matrix(DDt, "DDt"), check_positive_int(d, "d"))
 
 
+@threadpool_limits.wrap(limits=1)
 def gp_nll_grad(Z, theta, *, D=None, DDt=None, d=None):
     """NLL of one GP and its gradients: returns (nll, dZ (N, dz), dlogθ (3,)).
 
@@ -203,6 +204,7 @@ def gp_nll_grad(Z, theta, *, D=None, DDt=None, d=None):
     return _nll_core(Z, theta, data)
 
 
+@threadpool_limits.wrap(limits=1)
 def gp_nll(Z, theta, *, D=None, DDt=None, d=None) -> float:
     """The NLL alone (see :func:`gp_nll_grad`)."""
     Z = check_matrix(Z, "Z")
@@ -257,6 +259,7 @@ class _Energy:
         return E, np.concatenate([gZ.ravel(), gtx, gty])
 
 
+@threadpool_limits.wrap(limits=1)
 def shared_energy(Z, theta_x, theta_y, Xn_all, Yn_all, *, n_labeled: int, prior: LLEPrior | None = None,
                   prior_weight=1.0):
     """The training energy and its gradients: (E, dZ (N, dz), dlogΦ_X (3,), dlogΦ_Y (3,), (NLL_X, NLL_Y, prior)).
@@ -432,6 +435,7 @@ def _theta0(theta, name, theta3_max):
     return theta
 
 
+@threadpool_limits.wrap(limits=1)
 def pca_init(Xn, Yn, latent_dim: int = 8, *, random_state=None) -> np.ndarray:
     """Initial latents for the supervised shared GPLVM: PCA of the joined labelled pairs [C].
 
