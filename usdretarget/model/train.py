@@ -358,7 +358,8 @@ def train(
              data columns.  On the facedata protocol (dx 324, dy 52, 6 paired draws, RMS of 52 weights, independent
              mapping) "auto" (376) lowered the error against λ = 1 by 10 / 4 / 9 % at 10 / 20 / 40 labels
              (0.135→0.122, 0.123→0.119, 0.123→0.112) and put the semi-supervised model 11 / 7 / 7 % below the
-             supervised one (at λ = 1: 1.5 / 3 / −2 %); λ = 300–1000 did about as well.
+             supervised one (at λ = 1: 1.5 / 3 / −2 %); λ = 300–1000 did about as well.  Through the online
+             filter on 400-frame blocks (4 draws, noisier) the effect was mixed: +4 / +1 / −5 %.
     parallel evaluate the Y-GP in a second thread beside the X-GP (both single-threaded BLAS) [C]; None = when
              the machine has at least 2 CPUs.  The arithmetic is the same either way (identical results).
 
