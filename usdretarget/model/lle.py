@@ -183,7 +183,7 @@ def _take_distinct(U: np.ndarray, order: np.ndarray, n_samples: int, tol: float)
     n_taken = 0
     pos = 0
     while n_taken < n_samples and pos < order.size:
-        blk = order[pos : pos + max(n_samples - n_taken, 64)]
+        blk = order[pos : pos + min(max(n_samples - n_taken, 64), 2048)]  # bounded memory per block
         pos += blk.size
         ok = np.ones(blk.size, dtype=bool)
         if n_taken:
