@@ -108,6 +108,11 @@ class GPMap:
         Ki = cho_solve((self.chol, True), np.eye(self.n), check_finite=False)
         return np.ascontiguousarray(0.5 * (Ki + Ki.T))
 
+    @cached_property
+    def alpha_gram(self) -> np.ndarray:
+        """α αᵀ (n, n), α = K⁻¹D: the Gram matrix of the mean's coefficients."""
+        return np.ascontiguousarray(self.alpha @ self.alpha.T)
+
     @property
     def prior_var(self) -> float:
         """θ1 + 1/θ3: the predictive variance far from the data."""

@@ -43,6 +43,10 @@ log = logging.getLogger("usdretarget.model.source_map")
 
 MODES = ("online", "offline", "independent")
 GAP_FACTOR = 1.5  # an interval longer than GAP_FACTOR x the median interval is a gap [C]
+OFFLINE_FTOL = 1e-9  # relative energy change at which the offline L-BFGS stops
+WARM_ITER = 8  # Gauss-Newton iterations of the mean-only warm start
+WARM_SECOND_ORDER = True
+OFFLINE_PREPOLISH = 3  # batched Newton iterations on each frame's own objective before the joint smoother
 
 
 @dataclass
@@ -147,7 +151,7 @@ def _prepare(model_gp: GPMap, Xn, observed, sigma_c):
 # ----------------------------------------------------------------------------------------------------------------
 # the per-frame objective (profiled over x) and its batched Fisher-scoring solver
 # ----------------------------------------------------------------------------------------------------------------
-def frame_objective(gp: GPMap, Z, C, Q, a, *, want: int = 1, use_var: bool = True):
+def frame_objective(gp: GPMap, Z, C, Q, a, *, want: int = 1, use_var: bool = True, second_order: bool = True):
     """Per-frame objective in z with x profiled out, batched over frames.
 
         F(z) = a·log σ²(z) + Σ_d q_d (μ_d(z) − c_d)² / (2(1 + σ²(z) q_d)) + ‖z‖²/2
@@ -157,7 +161,10 @@ def frame_objective(gp: GPMap, Z, C, Q, a, *, want: int = 1, use_var: bool = Tru
     ``use_var=False`` is the mean-only term Σ_d q_d (μ_d − c_d)²/2 + ‖z‖²/2.
 
     Z (T, dz), C (T, d), Q (T, d) precisions ≥ 0, a (T,) or scalar.
-    want 0: F (T,);  1: (F, g (T, dz));  2: (F, g, H (T, dz, dz)) with H the Fisher/Gauss-Newton matrix (⪰ I).
+    want 0: F (T,);  1: (F, g (T, dz));  2: (F, g, H (T, dz, dz)), H the curvature used for the Newton steps:
+    Gauss-Newton + the exact second-order term of the mean + the Fisher term of the variance + I, made positive
+    definite (eigenvalues replaced by max(|λ|, 0.1)); ``second_order=False`` leaves out the second-order term
+    (Gauss-Newton/Fisher only, ⪰ I).
     """
     Z = np.atleast_2d(Z)
     T = Z.shape[0]
@@ -177,68 +184,207 @@ def frame_objective(gp: GPMap, Z, C, Q, a, *, want: int = 1, use_var: bool = Tru
         F = F + a * np.log(s)
     if want == 0:
         return F
-    Bm = omR @ gp.alpha.T
+    Bmean = omR @ gp.alpha.T  # (T, n): coefficients of the kernel values in the mean term's gradient
     if use_var:
         gs = a / s - 0.5 * np.einsum("td,td->t", omR, omR)
-        Bm = Bm - 2.0 * gs[:, None] * KsKi
+        Bm = Bmean - 2.0 * gs[:, None] * KsKi
+    else:
+        Bm = Bmean
     g = gp.kernel_vjp(Z, Ks, Bm) + Z
     if want == 1:
         return F, g
-    J = gp.mean_jacobian(Z, Ks)  # (T, d, dz)
-    H = np.matmul((J * om[:, :, None]).transpose(0, 2, 1), J)
+    H = _curvature(gp, Z, Ks, om, Bmean, second_order)
     if use_var:
         ds = gp.var_grad(Z, Ks, KsKi)
         nq = np.count_nonzero(Q, axis=1)
         cs = 0.5 * np.einsum("td,td->t", om, om) + np.maximum(a - 0.5 * nq, 0.0) / s**2
         H += cs[:, None, None] * ds[:, :, None] * ds[:, None, :]
-    H[:, np.arange(Z.shape[1]), np.arange(Z.shape[1])] += 1.0
+    dz = Z.shape[1]
+    H[:, np.arange(dz), np.arange(dz)] += 1.0
+    if second_order:
+        H = _make_pd(H)
     return F, g, H
 
 
-def _solve_frames(gp, Z0, C, Q, a, *, use_var=True, max_iter=30, tol=1e-7):
-    """Minimise :func:`frame_objective` for every frame (independent problems), damped Fisher scoring.
+def _make_pd(H):
+    """Positive-definite version of symmetric (T, dz, dz) matrices: unchanged where already safely positive
+    definite, else eigenvalues replaced by max(|λ|, 0.1)."""
+    try:
+        np.linalg.cholesky(H - 0.1 * np.eye(H.shape[-1]))
+        return H
+    except np.linalg.LinAlgError:
+        pass
+    lam, V = np.linalg.eigh(H)
+    lam = np.maximum(np.abs(lam), 0.1)
+    return np.matmul(V * lam[:, None, :], V.transpose(0, 2, 1))
+
+
+CHUNK = 256  # frames per block in the batched curvature (keeps the (frames, n, dz) temporaries in cache)
+
+
+def _curvature(gp: GPMap, Z, Ks, om, Bmean, second_order=True):
+    """Σ_d ω_d ∇μ_dᵀ∇μ_d (Gauss-Newton) [+ Σ_d ω_d r_d ∇²μ_d, the exact second-order term of the mean], (T, dz, dz).
+
+    With ∇μ_d = α_dᵀ Jk (Jk the (n, dz) kernel Jacobian) the Gauss-Newton part is w0·Jkᵀ(ααᵀ)Jk for the frame's
+    largest weight w0, corrected by Σ_{d: ω_d ≠ w0} (ω_d − w0)(α_dᵀJk)ᵀ(α_dᵀJk) for the few other coordinates
+    (missing markers) — the (T, d, dz) Jacobian of the mean is never formed.
+    """
+    T, dz = Z.shape
+    n = gp.n
+    th2 = gp.theta[1]
+    A = gp.alpha_gram
+    w0 = om.max(axis=1)
+    exc = om != w0[:, None]
+    exc_rows = np.flatnonzero(exc.any(axis=1))
+    H = np.empty((T, dz, dz))
+    diag = np.arange(dz)
+    for start in range(0, T, CHUNK):
+        stop = min(start + CHUNK, T)
+        Tc = stop - start
+        Dif = Z[start:stop, None, :] - gp.Z[None, :, :]  # (Tc, n, dz)
+        Jk = Dif * (-th2 * Ks[start:stop])[:, :, None]
+        AJ = (A @ Jk.transpose(1, 0, 2).reshape(n, Tc * dz)).reshape(n, Tc, dz).transpose(1, 0, 2)
+        Hc = w0[start:stop, None, None] * np.matmul(Jk.transpose(0, 2, 1), AJ)
+        if second_order:
+            bk = Bmean[start:stop] * Ks[start:stop]
+            Hc += th2**2 * np.matmul((Dif * bk[:, :, None]).transpose(0, 2, 1), Dif)
+            Hc[:, diag, diag] -= th2 * bk.sum(axis=1)[:, None]
+        for t in exc_rows[(exc_rows >= start) & (exc_rows < stop)]:
+            cols = np.flatnonzero(exc[t])
+            G = gp.alpha[:, cols].T @ Jk[t - start]  # (m, dz)
+            Hc[t - start] += G.T @ ((om[t, cols] - w0[t])[:, None] * G)
+        H[start:stop] = Hc
+    return H
+
+
+def _solve_frames(gp, Z0, C, Q, a, *, use_var=True, max_iter=30, tol=1e-5, ftol=1e-10, second_order=True):
+    """Minimise :func:`frame_objective` for every frame (independent problems), batched damped Newton steps
+    (Gauss-Newton + the mean's exact second-order term + Fisher term of the variance, made positive definite)
+    with a backtracking line search.  A frame stops when its step moves < ``tol`` latent units or its Newton
+    decrement is below ``ftol``·(1 + |F|).
 
     Returns (Z (T, dz), F (T,), iterations).
     """
     Z = np.array(Z0, dtype=np.float64, copy=True)
     T = Z.shape[0]
     a = np.broadcast_to(np.asarray(a, dtype=np.float64), (T,)).copy()
+    F, g, H = frame_objective(gp, Z, C, Q, a, want=2, use_var=use_var, second_order=second_order)
     active = np.arange(T)
-    F = np.empty(T)
-    F_act, g, H = frame_objective(gp, Z, C, Q, a, want=2, use_var=use_var)
-    F[:] = F_act
     it = 0
     for it in range(1, max_iter + 1):
+        Fa = F[active]
         p = -np.linalg.solve(H, g[:, :, None])[:, :, 0]
         slope = np.einsum("te,te->t", g, p)
+        small = -0.5 * slope <= ftol * (1.0 + np.abs(Fa))
+        Ca, Qa, aa = C[active], Q[active], a[active]
+        Zt = Z[active] + p
+        Ft, gt, Ht = frame_objective(gp, Zt, Ca, Qa, aa, want=2, use_var=use_var, second_order=second_order)
+        ok = np.isfinite(Ft) & (Ft <= Fa + 1e-4 * slope)
         step = np.ones(active.size)
-        Za = Z[active]
-        Fa = F[active]
-        done = np.zeros(active.size, dtype=bool)
-        newZ = Za.copy()
-        newF = Fa.copy()
-        todo = np.arange(active.size)
-        for _ in range(20):
-            Zt = Za[todo] + step[todo, None] * p[todo]
-            Ft = frame_objective(gp, Zt, C[active[todo]], Q[active[todo]], a[active[todo]], want=0, use_var=use_var)
-            ok = Ft <= Fa[todo] + 1e-4 * step[todo] * slope[todo]
-            ok &= np.isfinite(Ft)
-            newZ[todo[ok]] = Zt[ok]
-            newF[todo[ok]] = Ft[ok]
-            done[todo[ok]] = True
-            todo = todo[~ok]
-            if todo.size == 0:
-                break
-            step[todo] *= 0.3
-        moved = np.max(np.abs(step[:, None] * p), axis=1)
-        Z[active] = newZ
-        F[active] = newF
-        converged = (~done) | (moved < tol) | (Fa - newF <= 1e-12 * (1.0 + np.abs(Fa)))
-        active = active[~converged]
+        bad = np.flatnonzero(~ok)
+        failed = np.zeros(active.size, dtype=bool)
+        if bad.size:
+            Za = Z[active]
+            redo = []
+            todo = bad
+            for _ in range(20):
+                step[todo] *= 0.3
+                Zb = Za[todo] + step[todo, None] * p[todo]
+                Fb = frame_objective(gp, Zb, Ca[todo], Qa[todo], aa[todo], want=0, use_var=use_var)
+                okb = np.isfinite(Fb) & (Fb <= Fa[todo] + 1e-4 * step[todo] * slope[todo])
+                Zt[todo[okb]] = Zb[okb]
+                Ft[todo[okb]] = Fb[okb]
+                redo.append(todo[okb])
+                todo = todo[~okb]
+                if todo.size == 0:
+                    break
+            failed[todo] = True
+            Zt[todo] = Za[todo]
+            Ft[todo] = Fa[todo]
+            redo = np.concatenate(redo) if redo else np.zeros(0, dtype=np.intp)
+            if redo.size:
+                _, gt[redo], Ht[redo] = frame_objective(gp, Zt[redo], Ca[redo], Qa[redo], aa[redo], want=2,
+                                                        use_var=use_var, second_order=second_order)
+        Z[active] = Zt
+        F[active] = Ft
+        moved = step * np.max(np.abs(p), axis=1)
+        keep = ~(small | failed | (moved < tol))
+        active = active[keep]
         if active.size == 0:
             break
-        F_act, g, H = frame_objective(gp, Z[active], C[active], Q[active], a[active], want=2, use_var=use_var)
+        g, H = gt[keep], Ht[keep]
     return Z, F, it
+
+
+def _terms_one(gp: GPMap, z, c, vq, a, uniform: bool, want: int):
+    """:func:`frame_objective` for one frame (1-D arrays, lean for the online loop); vq = 1/q."""
+    th1, th2, _ = gp.theta
+    Dif = z - gp.Z  # (n, dz)
+    k = th1 * np.exp(-0.5 * th2 * np.einsum("ij,ij->i", Dif, Dif))
+    mu = k @ gp.alpha
+    kKi = gp.K_inv @ k
+    s = max(gp.prior_var - float(k @ kKi), 1e-12)
+    om = 1.0 / (vq + s)
+    R = mu - c
+    omR = om * R
+    F = a * np.log(s) + 0.5 * float(omR @ R) + 0.5 * float(z @ z)
+    if want == 0:
+        return F
+    beta = gp.alpha @ omR
+    gs = a / s - 0.5 * float(omR @ omR)
+    bk = (beta - 2.0 * gs * kKi) * k
+    g = -th2 * (bk.sum() * z - bk @ gp.Z) + z
+    Jk = (-th2 * k)[:, None] * Dif
+    w0 = om.max()
+    H = w0 * (Jk.T @ (gp.alpha_gram @ Jk))
+    if not uniform:
+        cols = np.flatnonzero(om != w0)
+        G = gp.alpha[:, cols].T @ Jk
+        H += G.T @ ((om[cols] - w0)[:, None] * G)
+    bkm = beta * k
+    H += th2**2 * ((Dif * bkm[:, None]).T @ Dif)
+    bs = -2.0 * kKi * k
+    ds = -th2 * (bs.sum() * z - bs @ gp.Z)
+    nq = int(np.count_nonzero(np.isfinite(vq)))
+    cs = 0.5 * float(om @ om) + max(a - 0.5 * nq, 0.0) / s**2
+    H += cs * np.outer(ds, ds)
+    H.flat[:: H.shape[0] + 1] += 1.0 - th2 * bkm.sum()
+    lam, V = np.linalg.eigh(H)
+    H = (V * np.maximum(np.abs(lam), 0.1)) @ V.T
+    return F, g, H
+
+
+def _solve_one(gp, z0, c, q, a, *, max_iter=30, tol=1e-5, ftol=1e-10):
+    """Minimise the objective of one frame from z0 (same steps as :func:`_solve_frames`).  Returns (z, F, it)."""
+    with np.errstate(divide="ignore"):
+        vq = 1.0 / q
+    uniform = bool(np.all(vq == vq[0]))
+    z = np.array(z0, dtype=np.float64)
+    F, g, H = _terms_one(gp, z, c, vq, a, uniform, 2)
+    it = 0
+    for it in range(1, max_iter + 1):
+        p = -np.linalg.solve(H, g)
+        slope = float(g @ p)
+        if -0.5 * slope <= ftol * (1.0 + abs(F)):
+            break
+        step = 1.0
+        zt = z + p
+        out = _terms_one(gp, zt, c, vq, a, uniform, 2)
+        if not (np.isfinite(out[0]) and out[0] <= F + 1e-4 * slope):
+            for _ in range(20):
+                step *= 0.3
+                zt = z + step * p
+                Ft = _terms_one(gp, zt, c, vq, a, uniform, 0)
+                if np.isfinite(Ft) and Ft <= F + 1e-4 * step * slope:
+                    break
+            else:
+                break
+            out = _terms_one(gp, zt, c, vq, a, uniform, 2)
+        z = zt
+        F, g, H = out
+        if step * np.max(np.abs(p)) < tol:
+            break
+    return z, F, it
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -264,8 +410,8 @@ def _rest_latent(gp: GPMap, a: float) -> np.ndarray:
     Q0 = np.zeros((gp.n, d))
     F = frame_objective(gp, gp.Z, C0, Q0, a, want=0)
     j = int(np.argmin(F))
-    z, _, _ = _solve_frames(gp, gp.Z[j : j + 1], C0[:1], Q0[:1], a)
-    return z[0]
+    z, _, _ = _solve_one(gp, gp.Z[j], C0[0], Q0[0], a, max_iter=10)
+    return z
 
 
 def _warm_start(gp: GPMap, Xo, O, P, sigma_c2_floor: float):
@@ -276,7 +422,8 @@ def _warm_start(gp: GPMap, Xo, O, P, sigma_c2_floor: float):
     if obs.any():
         rho = 1.0 / gp.theta[2] + sigma_c2_floor
         Qm = O[obs] / rho
-        Zw, _, _ = _solve_frames(gp, Z0[obs], Xo[obs], Qm, 0.0, use_var=False, max_iter=8, tol=1e-4)
+        Zw, _, _ = _solve_frames(gp, Z0[obs], Xo[obs], Qm, 0.0, use_var=False, max_iter=WARM_ITER, tol=1e-3,
+                                 second_order=WARM_SECOND_ORDER)
         Z0[obs] = Zw
     return Z0
 
@@ -342,9 +489,10 @@ def _online(gp, Xo, O, P, a, Zw, u, tp):
             z0 = starts[int(np.argmin(Fs))]
         else:
             z0 = starts[0]
-        zk, Fk, it = _solve_frames(gp, z0[None], c2, q2, a)
+        zk, Fk, it = _solve_one(gp, z0, c, q, a)
         n_iter += it
-        energy += float(Fk[0])
+        energy += float(Fk)
+        zk = zk[None]
         xk, sk = _clean_x(gp, zk, c2, q2)
         Z[k] = zk[0]
         X[k] = xk[0]
@@ -363,37 +511,47 @@ class _OfflineProblem:
         self.gp = gp
         self.T, self.d = Xo.shape
         self.a = float(a)
-        self.Pt = np.ascontiguousarray(P.T)  # (d, T)
-        self.Xt = np.ascontiguousarray(Xo.T)
-        self.PXt = self.Pt * self.Xt
         self.u = np.asarray(u, dtype=np.float64)
-        self.tp = np.asarray(tp, dtype=np.float64)
+        tp = np.asarray(tp, dtype=np.float64)
         ul = np.zeros(self.T)
         ul[1:] += self.u
         ul[:-1] += self.u
         self.ul = ul
-        # coordinates sharing one precision pattern over time (and one σt) share one tridiagonal matrix
-        key = np.hstack([self.Pt, self.tp[:, None]])
+        # coordinates sharing one precision pattern over time (and one σt) share one tridiagonal matrix; the
+        # coordinates are permuted internally so that every group is a contiguous block of rows
+        Pt = P.T
+        key = np.hstack([Pt, tp[:, None]])
         _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
         inverse = np.asarray(inverse).reshape(-1)
+        self.perm = np.argsort(inverse, kind="stable")
+        counts = np.bincount(inverse, minlength=first.size)
         self.groups = []
+        start = 0
         for g in range(first.size):
             j = first[g]
-            self.groups.append((np.flatnonzero(inverse == g), self.Pt[j] + self.tp[j] * ul, -self.tp[j] * self.u))
-        self.alphaT = np.ascontiguousarray(gp.alpha.T)  # (d, n)
+            self.groups.append((slice(start, start + counts[g]), Pt[j] + tp[j] * ul, -tp[j] * self.u))
+            start += counts[g]
+        self.Pt = np.ascontiguousarray(Pt[self.perm])  # (d, T), permuted
+        self.Xt = np.ascontiguousarray(Xo.T[self.perm])
+        self.PXt = self.Pt * self.Xt
+        self.alpha = np.ascontiguousarray(gp.alpha[:, self.perm])  # (n, d), permuted columns
+        self.alphaT = np.ascontiguousarray(self.alpha.T)
+        self.pxx = float(np.einsum("dt,dt->", self.PXt, self.Xt))
 
     def solve_x(self, s, muT):
-        """Cleaned markers (d, T) given σ² (T,) and μ (d, T)."""
+        """Cleaned markers (d, T) in the internal (permuted) coordinate order, given σ² (T,) and μ (d, T)."""
         inv_s = 1.0 / s
-        rhs = muT * inv_s + self.PXt
+        return self._solve(inv_s, muT * inv_s + self.PXt)
+
+    def _solve(self, inv_s, rhs):
+        if self.T == 1:
+            diag = np.empty(self.d)
+            for cols, base, _ in self.groups:
+                diag[cols] = inv_s[0] + base[0]
+            return rhs / diag[:, None]
         xt = np.empty_like(rhs)
         for cols, base, e in self.groups:
-            diag = inv_s + base
-            if self.T == 1:
-                xt[cols] = rhs[cols] / diag
-                continue
-            b = np.asfortranarray(rhs[cols].T)
-            _, _, x, info = lapack.dptsv(diag, e, b, overwrite_b=1)
+            _, _, x, info = lapack.dptsv(inv_s + base, e, rhs[cols].T)
             if info != 0:
                 raise np.linalg.LinAlgError(f"dptsv failed (info={info})")
             xt[cols] = x.T
@@ -405,30 +563,31 @@ class _OfflineProblem:
         Ks = gp.cross_kernel(Z)
         KsKi = Ks @ gp.K_inv
         s = np.maximum(gp.prior_var - np.einsum("ij,ij->i", KsKi, Ks), 1e-12)
+        inv_s = 1.0 / s
         muT = self.alphaT @ Ks.T  # (d, T)
-        xt = self.solve_x(s, muT)
-        Rt = xt - muT
-        r2 = np.einsum("dt,dt->t", Rt, Rt)
-        Dt = xt - self.Xt
-        dX = xt[:, 1:] - xt[:, :-1]
-        E = (
-            self.a * np.log(s).sum()
-            + 0.5 * (r2 / s).sum()
-            + 0.5 * np.einsum("dt,dt->", self.Pt * Dt, Dt)
-            + 0.5 * np.einsum("d,e,de->", self.tp, self.u, dX * dX)
-            + 0.5 * np.einsum("te,te->", Z, Z)
-        )
+        rhs = muT * inv_s + self.PXt
+        xt = self._solve(inv_s, rhs)
+        # min over x of ½xᵀAx − bᵀx + c is c − ½ bᵀx*, with c = ½Σμ²/σ² + ½Σp x̃²
+        quad = 0.5 * (np.einsum("dt,dt->t", muT, muT) @ inv_s + self.pxx - np.einsum("dt,dt->", rhs, xt))
+        E = self.a * np.log(s).sum() + quad + 0.5 * np.einsum("te,te->", Z, Z)
         if not want_grad:
             return E
-        gs = self.a / s - 0.5 * r2 / s**2
-        B = (gp.alpha @ (Rt * (-1.0 / s))).T - 2.0 * gs[:, None] * KsKi
+        Rt = xt - muT
+        r2 = np.einsum("dt,dt->t", Rt, Rt)
+        gs = self.a * inv_s - 0.5 * r2 * inv_s**2
+        Rt *= -inv_s
+        B = (self.alpha @ Rt).T - 2.0 * gs[:, None] * KsKi
         g = gp.kernel_vjp(Z, Ks, B) + Z
         return E, g.ravel()
 
     def x_and_var(self, Z):
+        """Cleaned markers (T, d) in the caller's coordinate order and σ² (T,) at latents Z."""
         Ks = self.gp.cross_kernel(Z)
         s = self.gp.var_from_kernel(Ks)
-        return self.solve_x(s, self.alphaT @ Ks.T).T.copy(), s
+        xt = self.solve_x(s, self.alphaT @ Ks.T)
+        X = np.empty((self.T, self.d))
+        X[:, self.perm] = xt.T
+        return X, s
 
 
 def offline_energy(model, Z, Xn, observed=None, *, sigma_c, sigma_t, times_s=None, frame_rate: float = 30.0):
@@ -454,15 +613,29 @@ def _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter):
         near = np.where(np.abs(t - left) <= np.abs(right - t), left, right)
         Z0[~obs] = Z0[near[~obs]]
     # polish each frame on its own full objective first (vectorised), then the joint smoother
-    Z0[obs], _, _ = _solve_frames(gp, Z0[obs], Xo[obs], P[obs], a, max_iter=6, tol=1e-4)
+    if OFFLINE_PREPOLISH:
+        Z0[obs], _, _ = _solve_frames(gp, Z0[obs], Xo[obs], P[obs], a, max_iter=OFFLINE_PREPOLISH, tol=1e-3)
     prob = _OfflineProblem(gp, Xo, P, a, u, tp)
+    # precondition with each frame's curvature (its neighbours' temporal links counted as observations):
+    # z = z0 + L⁻ᵀw with H_k = L Lᵀ, so that L-BFGS sees a problem of roughly unit curvature per frame
+    Qh = P + prob.ul[:, None] * tp[None, :]
+    _, _, Hp = frame_objective(gp, Z0, Xo, Qh, a, want=2, second_order=False)
+    Linv = np.linalg.solve(np.linalg.cholesky(Hp), np.broadcast_to(np.eye(Z0.shape[1]), Hp.shape))
+
+    def fun(w):
+        W = w.reshape(T, -1)
+        Z = Z0 + np.einsum("tji,tj->ti", Linv, W)
+        E, g = prob(Z.ravel())
+        return E, np.einsum("tij,tj->ti", Linv, g.reshape(T, -1)).ravel()
+
     res = minimize(
-        prob,
-        Z0.ravel(),
+        fun,
+        np.zeros(Z0.size),
         jac=True,
         method="L-BFGS-B",
-        options={"maxiter": int(max_iter), "maxcor": 10, "ftol": 1e-11, "gtol": 1e-6},
+        options={"maxiter": int(max_iter), "maxcor": 10, "ftol": OFFLINE_FTOL, "gtol": 1e-6},
     )
+    res.x = (Z0 + np.einsum("tji,tj->ti", Linv, res.x.reshape(T, -1))).ravel()
     Z = res.x.reshape(T, -1)
     X, s = prob.x_and_var(Z)
     return Z, X, s, float(res.fun), int(res.nit)
