@@ -5,8 +5,11 @@ import pytest
 
 from usdretarget.model.sgplvm import SharedGPLVM, latent_rows
 from usdretarget.model.source_map import (
+    _curvature,
     _OfflineProblem,
+    _solve_frames,
     _temporal_precision,
+    _terms_one,
     frame_links,
     frame_objective,
     map_source,
@@ -61,9 +64,53 @@ def test_frame_objective_gradient(kind):
     fd = np.stack([_fd(lambda z: frame_objective(gp, z[None], C[t:t + 1], Q[t:t + 1], 0.5 * d, want=0,
                                                  use_var=use_var)[0], Z[t], 1e-5) for t in range(T)])
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6 * np.abs(g).max())
-    # the Fisher / Gauss-Newton matrix is symmetric and >= I
-    np.testing.assert_allclose(H, H.transpose(0, 2, 1), atol=1e-10)
-    assert np.all(np.linalg.eigvalsh(H) >= 1 - 1e-9)
+    # the Newton matrix is symmetric positive definite (eigenvalues >= 0.1); without the second-order term >= I
+    np.testing.assert_allclose(H, H.transpose(0, 2, 1), atol=1e-8 * np.abs(H).max())
+    assert np.all(np.linalg.eigvalsh(H) >= 0.1 - 1e-9)
+    _, _, H1 = frame_objective(gp, Z, C, Q, 0.5 * d, want=2, use_var=use_var, second_order=False)
+    assert np.all(np.linalg.eigvalsh(H1) >= 1 - 1e-9)
+    if not use_var:
+        return
+    # the lean single-frame version used by the online filter agrees
+    with np.errstate(divide="ignore"):
+        vq = 1.0 / Q[0]
+    F1, g1, Hs = _terms_one(gp, Z[0], C[0], vq, 0.5 * d, bool(np.all(vq == vq[0])), 2)
+    assert F1 == pytest.approx(F[0], rel=1e-9)
+    np.testing.assert_allclose(g1, g[0], rtol=1e-6, atol=1e-7 * np.abs(g).max())
+    np.testing.assert_allclose(Hs, H[0], rtol=1e-6, atol=1e-7 * np.abs(H).max())
+
+
+def test_mean_only_newton_matrix_is_the_exact_hessian():
+    """Without the variance term, H = Gauss-Newton + the mean's second-order term + I is the exact Hessian."""
+    model, fx, rng = _problem(theta3=100.0)
+    gp = model.gp_x
+    z_true = np.array([[0.3, -0.5]])
+    C = fx(z_true)
+    Q = np.where(rng.random(C.shape) < 0.3, 0.0, 50.0)  # some coordinates missing: exercises the low-rank path
+    z, _, _ = _solve_frames(gp, z_true + 0.05, C, Q, 0.0, use_var=False)
+    _, _, H = frame_objective(gp, z, C, Q, 0.0, want=2, use_var=False)
+    eps = 1e-5
+    fd = np.zeros((2, 2))
+    for e in range(2):
+        dz = np.zeros(2)
+        dz[e] = eps
+        gp_ = frame_objective(gp, z + dz, C, Q, 0.0, want=1, use_var=False)[1][0]
+        gm_ = frame_objective(gp, z - dz, C, Q, 0.0, want=1, use_var=False)[1][0]
+        fd[:, e] = (gp_ - gm_) / (2 * eps)
+    np.testing.assert_allclose(H[0], fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def test_curvature_low_rank_correction_matches_the_dense_jacobian():
+    model, _, rng = _problem(theta3=100.0)
+    gp = model.gp_x
+    Z = rng.normal(size=(300, 2))  # more than one block of frames
+    om = np.where(rng.random((300, gp.d)) < 0.1, rng.uniform(0, 5, (300, gp.d)), 20.0)
+    om[:50] = 20.0
+    Ks = gp.cross_kernel(Z)
+    J = gp.mean_jacobian(Z, Ks)
+    ref = np.einsum("tde,td,tdf->tef", J, om, J)
+    np.testing.assert_allclose(_curvature(gp, Z, Ks, om, None, second_order=False), ref, rtol=1e-9,
+                               atol=1e-10 * np.abs(ref).max())
 
 
 def test_frame_objective_is_the_profile_over_x():

@@ -44,8 +44,11 @@ log = logging.getLogger("usdretarget.model.source_map")
 MODES = ("online", "offline", "independent")
 GAP_FACTOR = 1.5  # an interval longer than GAP_FACTOR x the median interval is a gap [C]
 OFFLINE_FTOL = 1e-9  # relative energy change at which the offline L-BFGS stops
+OFFLINE_MAXCOR = 10
 WARM_ITER = 8  # Gauss-Newton iterations of the mean-only warm start
 WARM_SECOND_ORDER = True
+WARM_TOL = 3e-2
+WARM_FTOL = 1e-6
 OFFLINE_PREPOLISH = 3  # batched Newton iterations on each frame's own objective before the joint smoother
 
 
@@ -422,7 +425,7 @@ def _warm_start(gp: GPMap, Xo, O, P, sigma_c2_floor: float):
     if obs.any():
         rho = 1.0 / gp.theta[2] + sigma_c2_floor
         Qm = O[obs] / rho
-        Zw, _, _ = _solve_frames(gp, Z0[obs], Xo[obs], Qm, 0.0, use_var=False, max_iter=WARM_ITER, tol=1e-3,
+        Zw, _, _ = _solve_frames(gp, Z0[obs], Xo[obs], Qm, 0.0, use_var=False, max_iter=WARM_ITER, tol=WARM_TOL, ftol=WARM_FTOL,
                                  second_order=WARM_SECOND_ORDER)
         Z0[obs] = Zw
     return Z0
@@ -633,7 +636,7 @@ def _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter):
         np.zeros(Z0.size),
         jac=True,
         method="L-BFGS-B",
-        options={"maxiter": int(max_iter), "maxcor": 10, "ftol": OFFLINE_FTOL, "gtol": 1e-6},
+        options={"maxiter": int(max_iter), "maxcor": OFFLINE_MAXCOR, "ftol": OFFLINE_FTOL, "gtol": 1e-6},
     )
     res.x = (Z0 + np.einsum("tji,tj->ti", Linv, res.x.reshape(T, -1))).ravel()
     Z = res.x.reshape(T, -1)
