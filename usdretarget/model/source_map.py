@@ -656,6 +656,7 @@ def map_source(
     sigma_t=2.0,
     frame_rate: float = 30.0,
     max_iter: int = 500,
+    logvar_weight: float = 1.0,
 ) -> SourceMapResult:
     """Map normalised source frames to latent points and cleaned markers.
 
@@ -669,6 +670,8 @@ def map_source(
     sigma_t   temporal smoothness, normalised units per second, scalar or (dx_a,) (None/inf: no temporal term);
               ignored in "independent" mode.
     max_iter  iteration cap of the offline L-BFGS.
+    logvar_weight  weight of the dx/2·log σ²(z) term (1 = the paper; it keeps latents where the X-GP is confident,
+              and lowering it made mapping worse in our tests).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -677,7 +680,9 @@ def map_source(
     T, d = Xo.shape
     u = frame_links(T, times_s, frame_rate=frame_rate)
     tp = np.zeros(d) if mode == "independent" else _temporal_precision(sigma_t, d)
-    a = 0.5 * d
+    if not (np.isfinite(logvar_weight) and logvar_weight >= 0):
+        raise ValueError(f"logvar_weight must be a finite number >= 0, got {logvar_weight!r}")
+    a = float(logvar_weight) * 0.5 * d
     sc2 = float(np.median(1.0 / P[O])) if O.any() else 0.0
     with threadpool_limits(1):
         gp.alpha, gp.K_inv  # factor once, outside the loops
