@@ -84,6 +84,16 @@ def make_data(n_frames: int, seed: int = 0):
     }
 
 
+def _blas_info():
+    """BLAS libraries and their default thread counts (the engine limits them to 1 around its hot loops)."""
+    try:
+        from threadpoolctl import threadpool_info
+
+        return [{k: i.get(k) for k in ("internal_api", "num_threads", "version")} for i in threadpool_info()]
+    except Exception:  # pragma: no cover - informational only
+        return []
+
+
 def timed(fn, repeat: int):
     best, out = np.inf, None
     for _ in range(repeat):
@@ -120,7 +130,7 @@ def main(argv=None) -> int:
     rows = []
     results = {"frames": T, "labelled": 40, "unlabelled_per_space": 100, "latent_dim": 8, "markers": N_MARKERS,
                "targets": N_TARGETS, "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
-                                                  "numpy": np.__version__}}
+                                                  "numpy": np.__version__, "blas": _blas_info()}}
 
     def fit():
         return Retargeter(latent_dim=8, random_state=0).fit(

@@ -290,11 +290,13 @@ class Retargeter:
             dz_best = int(s["latent_dim"])
         if s["n_neighbors"] == "auto":
             for k in AUTO_NEIGHBORS:
-                results["n_neighbors"][k] = results["latent_dim"].get(dz_best) if k == k0 and dz_best in results["latent_dim"] else score(dz_best, k)
+                known = k == k0 and dz_best in results["latent_dim"]
+                results["n_neighbors"][k] = results["latent_dim"][dz_best] if known else score(dz_best, k)
             k_best = min(results["n_neighbors"], key=results["n_neighbors"].get)
         else:
             k_best = k0
-        if not np.isfinite(min(list(results["latent_dim"].values()) + list(results["n_neighbors"].values()) or [0.0])):
+        scores = list(results["latent_dim"].values()) + list(results["n_neighbors"].values())
+        if scores and not np.isfinite(min(scores)):
             raise ValueError("latent_dim/n_neighbors='auto': no candidate could be trained on the folds")
         log.info("auto: latent_dim=%d n_neighbors=%d (CV RMS %s)", dz_best, k_best, results)
         return dz_best, k_best, results
@@ -315,7 +317,9 @@ class Retargeter:
         bad = O & ~np.isfinite(Xo)
         if bad.any():
             t, c = (int(i) for i in np.argwhere(bad)[0])
-            raise ValueError(f"X contains {int(bad.sum())} non-finite value(s) where observed (first at frame {t}, column {c})")
+            raise ValueError(
+                f"X contains {int(bad.sum())} non-finite value(s) where observed (first at frame {t}, column {c})"
+            )
         Oa = O[:, nx.active]
         if not Oa.any():
             raise ValueError("observed: nothing is observed in the shot (no active source column has a value)")

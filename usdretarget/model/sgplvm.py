@@ -65,9 +65,8 @@ class SharedGPLVM:
         self.theta_y = np.asarray(self.theta_y, dtype=np.float64).reshape(3)
         self.n_labeled, self.n_x, self.n_y = int(self.n_labeled), int(self.n_x), int(self.n_y)
         if self.Z.ndim != 2 or self.Z.shape[0] != self.n_labeled + self.n_x + self.n_y:
-            raise ValueError(
-                f"Z must have n_labeled + n_x + n_y = {self.n_labeled + self.n_x + self.n_y} rows, got shape {self.Z.shape}"
-            )
+            N = self.n_labeled + self.n_x + self.n_y
+            raise ValueError(f"Z must have n_labeled + n_x + n_y = {N} rows, got shape {self.Z.shape}")
         if self.X.shape[0] != self.x_rows.shape[0]:
             raise ValueError(f"X has {self.X.shape[0]} rows but x_rows has {self.x_rows.shape[0]}")
         if self.Y.shape[0] != self.y_rows.shape[0]:

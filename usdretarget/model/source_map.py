@@ -425,8 +425,8 @@ def _warm_start(gp: GPMap, Xo, O, P, sigma_c2_floor: float):
     if obs.any():
         rho = 1.0 / gp.theta[2] + sigma_c2_floor
         Qm = O[obs] / rho
-        Zw, _, _ = _solve_frames(gp, Z0[obs], Xo[obs], Qm, 0.0, use_var=False, max_iter=WARM_ITER, tol=WARM_TOL, ftol=WARM_FTOL,
-                                 second_order=WARM_SECOND_ORDER)
+        Zw, _, _ = _solve_frames(gp, Z0[obs], Xo[obs], Qm, 0.0, use_var=False, max_iter=WARM_ITER, tol=WARM_TOL,
+                                 ftol=WARM_FTOL, second_order=WARM_SECOND_ORDER)
         Z0[obs] = Zw
     return Z0
 
