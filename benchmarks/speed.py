@@ -122,6 +122,7 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-gpr", action="store_true", help="skip the scikit-learn GPR comparison")
+    ap.add_argument("--auto", action="store_true", help="also time latent_dim='auto' (cross-validated) training")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "speed.json"))
     args = ap.parse_args(argv)
 
@@ -177,6 +178,18 @@ def main(argv=None) -> int:
         rows.append(("sklearn GPR fit (40 labels)", t_gfit, None, None, None))
         rows.append((f"sklearn GPR predict {T} frames", t_gpred, 1e3 * t_gpred / T, None,
                      results["sklearn_gpr"]["rms_complete_frames"]))
+
+    if args.auto:
+        t0 = time.perf_counter()
+        ra = Retargeter(latent_dim="auto", random_state=0).fit(
+            data["X_l"], data["Y_l"], data["X_u"], data["Y_u"], labeled_index_x=data["labeled_index"]
+        )
+        t_auto = time.perf_counter() - t0
+        t_map, Y = timed(lambda: ra.predict(data["X_test"], data["observed"]), 1)
+        results["auto"] = {"fit_seconds": t_auto, "latent_dim": ra.latent_dim_, "online_ms_per_frame": 1e3 * t_map / T,
+                           "rms": rms(Y, data["Y_test"]), "cv_rms": {str(k): v for k, v in ra.cv_results_["latent_dim"].items()}}
+        rows.append((f"training latent_dim='auto' (-> {ra.latent_dim_})", t_auto, None, None, None))
+        rows.append((f"map {T} frames, online, dz={ra.latent_dim_}", t_map, 1e3 * t_map / T, None, results["auto"]["rms"]))
 
     targets = {"training_s": 0.5, "offline_ms_per_frame": 0.5, "online_ms_per_frame": 2.0}
     results["targets"] = targets

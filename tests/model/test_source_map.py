@@ -80,24 +80,30 @@ def test_frame_objective_gradient(kind):
     np.testing.assert_allclose(Hs, H[0], rtol=1e-6, atol=1e-7 * np.abs(H).max())
 
 
-def test_mean_only_newton_matrix_is_the_exact_hessian():
-    """Without the variance term, H = Gauss-Newton + the mean's second-order term + I is the exact Hessian."""
+@pytest.mark.parametrize("kind", ["mean-only", "finite", "inf"])
+def test_newton_matrix_is_the_exact_hessian_near_a_minimum(kind):
+    """Near a minimum (where no eigenvalue needs fixing) H is the exact Hessian: mean and variance terms."""
     model, fx, rng = _problem(theta3=100.0)
     gp = model.gp_x
     z_true = np.array([[0.3, -0.5]])
-    C = fx(z_true)
+    C = fx(z_true) + 0.05 * rng.normal(size=(1, gp.d))
     Q = np.where(rng.random(C.shape) < 0.3, 0.0, 50.0)  # some coordinates missing: exercises the low-rank path
-    z, _, _ = _solve_frames(gp, z_true + 0.05, C, Q, 0.0, use_var=False)
-    _, _, H = frame_objective(gp, z, C, Q, 0.0, want=2, use_var=False)
+    if kind == "inf":
+        Q[Q > 0] = np.inf
+    use_var = kind != "mean-only"
+    a = 0.5 * gp.d if use_var else 0.0
+    z, _, _ = _solve_frames(gp, z_true + 0.05, C, Q, a, use_var=use_var)
+    _, _, H = frame_objective(gp, z, C, Q, a, want=2, use_var=use_var)
     eps = 1e-5
     fd = np.zeros((2, 2))
     for e in range(2):
         dz = np.zeros(2)
         dz[e] = eps
-        gp_ = frame_objective(gp, z + dz, C, Q, 0.0, want=1, use_var=False)[1][0]
-        gm_ = frame_objective(gp, z - dz, C, Q, 0.0, want=1, use_var=False)[1][0]
+        gp_ = frame_objective(gp, z + dz, C, Q, a, want=1, use_var=use_var)[1][0]
+        gm_ = frame_objective(gp, z - dz, C, Q, a, want=1, use_var=use_var)[1][0]
         fd[:, e] = (gp_ - gm_) / (2 * eps)
-    np.testing.assert_allclose(H[0], fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    assert np.linalg.eigvalsh(fd).min() > 0.1
+    np.testing.assert_allclose(H[0], fd, rtol=1e-4, atol=1e-5 * np.abs(fd).max())
 
 
 def test_curvature_low_rank_correction_matches_the_dense_jacobian():

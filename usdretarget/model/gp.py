@@ -113,6 +113,11 @@ class GPMap:
         """α αᵀ (n, n), α = K⁻¹D: the Gram matrix of the mean's coefficients."""
         return np.ascontiguousarray(self.alpha @ self.alpha.T)
 
+    @cached_property
+    def gram_and_inverse(self) -> np.ndarray:
+        """[α αᵀ; K⁻¹] stacked (2n, n), for one matrix product with both."""
+        return np.ascontiguousarray(np.vstack([self.alpha_gram, self.K_inv]))
+
     @property
     def prior_var(self) -> float:
         """θ1 + 1/θ3: the predictive variance far from the data."""

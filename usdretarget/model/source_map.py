@@ -164,10 +164,9 @@ def frame_objective(gp: GPMap, Z, C, Q, a, *, want: int = 1, use_var: bool = Tru
     ``use_var=False`` is the mean-only term Σ_d q_d (μ_d − c_d)²/2 + ‖z‖²/2.
 
     Z (T, dz), C (T, d), Q (T, d) precisions ≥ 0, a (T,) or scalar.
-    want 0: F (T,);  1: (F, g (T, dz));  2: (F, g, H (T, dz, dz)), H the curvature used for the Newton steps:
-    Gauss-Newton + the exact second-order term of the mean + the Fisher term of the variance + I, made positive
-    definite (eigenvalues replaced by max(|λ|, 0.1)); ``second_order=False`` leaves out the second-order term
-    (Gauss-Newton/Fisher only, ⪰ I).
+    want 0: F (T,);  1: (F, g (T, dz));  2: (F, g, H (T, dz, dz)), H the matrix of the Newton steps: the exact
+    Hessian made positive definite (eigenvalues replaced by max(|λ|, 0.1)); ``second_order=False`` gives the
+    Gauss-Newton / Fisher approximation instead (positive definite, ⪰ I).
     """
     Z = np.atleast_2d(Z)
     T = Z.shape[0]
@@ -196,12 +195,23 @@ def frame_objective(gp: GPMap, Z, C, Q, a, *, want: int = 1, use_var: bool = Tru
     g = gp.kernel_vjp(Z, Ks, Bm) + Z
     if want == 1:
         return F, g
-    H = _curvature(gp, Z, Ks, om, Bmean, second_order)
-    if use_var:
+    if use_var and second_order:
+        # exact Hessian: mean and variance terms with their second derivatives and cross terms
+        H = _curvature(gp, Z, Ks, om, Bm, True, gs=gs)
         ds = gp.var_grad(Z, Ks, KsKi)
-        nq = np.count_nonzero(Q, axis=1)
-        cs = 0.5 * np.einsum("td,td->t", om, om) + np.maximum(a - 0.5 * nq, 0.0) / s**2
-        H += cs[:, None, None] * ds[:, :, None] * ds[:, None, :]
+        om2R = om * omR  # ω² r
+        wv = gp.mean_vjp(Z, Ks, om2R)  # Σ_d ω_d² r_d ∇μ_d
+        css = -a / s**2 + np.einsum("td,td->t", om2R, omR)
+        H += css[:, None, None] * ds[:, :, None] * ds[:, None, :]
+        cross = ds[:, :, None] * wv[:, None, :]
+        H -= cross + cross.transpose(0, 2, 1)
+    else:
+        H = _curvature(gp, Z, Ks, om, Bmean, second_order)
+        if use_var:  # Fisher information of the variance: positive semi-definite
+            ds = gp.var_grad(Z, Ks, KsKi)
+            nq = np.count_nonzero(Q, axis=1)
+            cs = 0.5 * np.einsum("td,td->t", om, om) + np.maximum(a - 0.5 * nq, 0.0) / s**2
+            H += cs[:, None, None] * ds[:, :, None] * ds[:, None, :]
     dz = Z.shape[1]
     H[:, np.arange(dz), np.arange(dz)] += 1.0
     if second_order:
@@ -225,8 +235,11 @@ def _make_pd(H):
 CHUNK = 256  # frames per block in the batched curvature (keeps the (frames, n, dz) temporaries in cache)
 
 
-def _curvature(gp: GPMap, Z, Ks, om, Bmean, second_order=True):
-    """Σ_d ω_d ∇μ_dᵀ∇μ_d (Gauss-Newton) [+ Σ_d ω_d r_d ∇²μ_d, the exact second-order term of the mean], (T, dz, dz).
+def _curvature(gp: GPMap, Z, Ks, om, B2, second_order=True, gs=None):
+    """Σ_d ω_d ∇μ_dᵀ∇μ_d (Gauss-Newton) [+ Σ_j B2_j ∇²k_j] [− 2 gs·Jkᵀ K⁻¹ Jk], (T, dz, dz).
+
+    With B2 = the gradient's kernel coefficients, the second term is the exact second-order part of the mean
+    (and, with gs = ∂F/∂σ², of the variance: ∇²σ² = −2(JkᵀK⁻¹Jk + Σ_j (K⁻¹k)_j ∇²k_j)).
 
     With ∇μ_d = α_dᵀ Jk (Jk the (n, dz) kernel Jacobian) the Gauss-Newton part is w0·Jkᵀ(ααᵀ)Jk for the frame's
     largest weight w0, corrected by Σ_{d: ω_d ≠ w0} (ω_d − w0)(α_dᵀJk)ᵀ(α_dᵀJk) for the few other coordinates
@@ -235,7 +248,7 @@ def _curvature(gp: GPMap, Z, Ks, om, Bmean, second_order=True):
     T, dz = Z.shape
     n = gp.n
     th2 = gp.theta[1]
-    A = gp.alpha_gram
+    A = gp.alpha_gram if gs is None else gp.gram_and_inverse
     w0 = om.max(axis=1)
     exc = om != w0[:, None]
     exc_rows = np.flatnonzero(exc.any(axis=1))
@@ -246,10 +259,13 @@ def _curvature(gp: GPMap, Z, Ks, om, Bmean, second_order=True):
         Tc = stop - start
         Dif = Z[start:stop, None, :] - gp.Z[None, :, :]  # (Tc, n, dz)
         Jk = Dif * (-th2 * Ks[start:stop])[:, :, None]
-        AJ = (A @ Jk.transpose(1, 0, 2).reshape(n, Tc * dz)).reshape(n, Tc, dz).transpose(1, 0, 2)
-        Hc = w0[start:stop, None, None] * np.matmul(Jk.transpose(0, 2, 1), AJ)
+        AJ = (A @ Jk.transpose(1, 0, 2).reshape(n, Tc * dz)).reshape(-1, Tc, dz).transpose(1, 0, 2)
+        JkT = Jk.transpose(0, 2, 1)
+        Hc = w0[start:stop, None, None] * np.matmul(JkT, AJ[:, :n])
+        if gs is not None:
+            Hc -= 2.0 * gs[start:stop, None, None] * np.matmul(JkT, AJ[:, n:])
         if second_order:
-            bk = Bmean[start:stop] * Ks[start:stop]
+            bk = B2[start:stop] * Ks[start:stop]
             Hc += th2**2 * np.matmul((Dif * bk[:, :, None]).transpose(0, 2, 1), Dif)
             Hc[:, diag, diag] -= th2 * bk.sum(axis=1)[:, None]
         for t in exc_rows[(exc_rows >= start) & (exc_rows < stop)]:
@@ -339,21 +355,25 @@ def _terms_one(gp: GPMap, z, c, vq, a, uniform: bool, want: int):
     g = -th2 * (bk.sum() * z - bk @ gp.Z) + z
     Jk = (-th2 * k)[:, None] * Dif
     w0 = om.max()
-    H = w0 * (Jk.T @ (gp.alpha_gram @ Jk))
+    H = Jk.T @ ((w0 * gp.alpha_gram - (2.0 * gs) * gp.K_inv) @ Jk)
     if not uniform:
         cols = np.flatnonzero(om != w0)
         G = gp.alpha[:, cols].T @ Jk
         H += G.T @ ((om[cols] - w0)[:, None] * G)
-    bkm = beta * k
-    H += th2**2 * ((Dif * bkm[:, None]).T @ Dif)
+    H += th2**2 * ((Dif * bk[:, None]).T @ Dif)
     bs = -2.0 * kKi * k
     ds = -th2 * (bs.sum() * z - bs @ gp.Z)
-    nq = int(np.count_nonzero(np.isfinite(vq)))
-    cs = 0.5 * float(om @ om) + max(a - 0.5 * nq, 0.0) / s**2
-    H += cs * np.outer(ds, ds)
-    H.flat[:: H.shape[0] + 1] += 1.0 - th2 * bkm.sum()
+    om2R = om * omR
+    bw = (gp.alpha @ om2R) * k
+    wv = -th2 * (bw.sum() * z - bw @ gp.Z)
+    css = -a / s**2 + float(om2R @ omR)
+    H += css * np.outer(ds, ds)
+    cross = np.outer(ds, wv)
+    H -= cross + cross.T
+    H.flat[:: H.shape[0] + 1] += 1.0 - th2 * bk.sum()
     lam, V = np.linalg.eigh(H)
-    H = (V * np.maximum(np.abs(lam), 0.1)) @ V.T
+    if lam[0] < 0.1:
+        H = (V * np.maximum(np.abs(lam), 0.1)) @ V.T
     return F, g, H
 
 
