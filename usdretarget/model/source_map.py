@@ -45,6 +45,7 @@ MODES = ("online", "offline", "independent")
 GAP_FACTOR = 1.5  # an interval longer than GAP_FACTOR x the median interval is a gap [C]
 OFFLINE_FTOL = 1e-9  # relative energy change at which the offline L-BFGS stops
 OFFLINE_MAXCOR = 10
+PRECOND_SECOND_ORDER = False
 WARM_ITER = 8  # Gauss-Newton iterations of the mean-only warm start
 WARM_SECOND_ORDER = True
 WARM_TOL = 3e-2
@@ -642,7 +643,7 @@ def _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter):
     # precondition with each frame's curvature (its neighbours' temporal links counted as observations):
     # z = z0 + L⁻ᵀw with H_k = L Lᵀ, so that L-BFGS sees a problem of roughly unit curvature per frame
     Qh = P + prob.ul[:, None] * tp[None, :]
-    _, _, Hp = frame_objective(gp, Z0, Xo, Qh, a, want=2, second_order=False)
+    _, _, Hp = frame_objective(gp, Z0, Xo, Qh, a, want=2, second_order=PRECOND_SECOND_ORDER)
     Linv = np.linalg.solve(np.linalg.cholesky(Hp), np.broadcast_to(np.eye(Z0.shape[1]), Hp.shape))
 
     def fun(w):
