@@ -276,3 +276,23 @@ def test_input_errors():
         map_source(model, Xn, sigma_c=-1.0)
     with pytest.raises(ValueError, match="sigma_t"):
         map_source(model, Xn, sigma_t=0.0)
+
+
+def test_blas_is_single_threaded_inside_the_mapping(monkeypatch):
+    """Small dense operations are ~10x slower multi-threaded on a small machine: the mapping limits BLAS to one
+    thread around its loops."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    import usdretarget.model.source_map as sm
+
+    seen = []
+    real = sm._warm_start
+
+    def spy(*args, **kwargs):
+        seen.extend(i["num_threads"] for i in threadpoolctl.threadpool_info() if i.get("user_api") == "blas")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sm, "_warm_start", spy)
+    model, fx, rng = _problem()
+    _, Xn = _shot(fx, rng, T=5)
+    map_source(model, Xn, sigma_c=0.02)
+    assert seen and all(n == 1 for n in seen)
