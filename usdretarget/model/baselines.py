@@ -162,7 +162,7 @@ class SupervisedSGPLVM(Retargeter):
         Yn, ny = normalize(Y_l, per_column=s["per_column_y"], names=target_names)
         Z0 = pca_init(Xn, Yn, s["latent_dim"], random_state=seeds[2])
         self.model_ = train(Xn, Yn, Z0, n_labeled=X_l.shape[0], prior=None, theta3_max=s["theta3_max"],
-                            max_iter=s["max_iter"], callback=callback)
+                            max_iter=s["max_iter"], callback=callback, prior_weight=s["prior_weight"])
         self.normalizer_x_, self.normalizer_y_ = nx, ny
         self.unlabeled_index_x_ = np.zeros(0, dtype=np.intp)
         self.unlabeled_index_y_ = np.zeros(0, dtype=np.intp)

@@ -44,6 +44,7 @@ PAPER_CONFIG = {
     "per_column_y": False,
     "n_unlabeled": 100,
     "theta3_max": 1e8,
+    "prior_weight": 1.0,
     "mode": "online",
 }
 
@@ -58,6 +59,7 @@ _PARAMS = (
     "n_unlabeled",
     "max_iter",
     "theta3_max",
+    "prior_weight",
     "frame_rate",
     "config",
     "random_state",
@@ -93,6 +95,8 @@ class Retargeter:
       n_unlabeled=100       unlabelled points drawn per space [P] (all when fewer are given).
       max_iter=250          training L-BFGS-B iterations.
       theta3_max=1e4        bound of each GP's noise precision, normalised units [C].
+      prior_weight=1.0      weight λ of the LLE prior in the training energy (1 = the paper; "auto" = dx + dy,
+                            see ``train``).
       frame_rate=30.0       frames per second when ``times`` is not given.
       config=None           None: the values above; "paper": the paper-exact configuration (PAPER_CONFIG
                             overrides the constructor values); a dict overrides individual settings.
@@ -118,6 +122,7 @@ class Retargeter:
         n_unlabeled: int = 100,
         max_iter: int = MAX_ITER,
         theta3_max: float = 1e4,
+        prior_weight=1.0,
         frame_rate: float = 30.0,
         config=None,
         random_state=None,
@@ -132,6 +137,7 @@ class Retargeter:
         self.n_unlabeled = n_unlabeled
         self.max_iter = max_iter
         self.theta3_max = theta3_max
+        self.prior_weight = prior_weight
         self.frame_rate = frame_rate
         self.config = config
         self.random_state = random_state
@@ -222,8 +228,8 @@ class Retargeter:
             X_l, Y_l, X_u, Y_u,
             latent_dim=latent_dim, n_neighbors=n_neighbors, per_column_x=s["per_column_x"],
             per_column_y=s["per_column_y"], n_unlabeled=s["n_unlabeled"], max_iter=s["max_iter"],
-            theta3_max=s["theta3_max"], seeds=seeds, source_names=source_names, target_names=target_names,
-            labeled_index_x=labeled_index_x, labeled_index_y=labeled_index_y, callback=callback,
+            theta3_max=s["theta3_max"], prior_weight=s["prior_weight"], seeds=seeds, source_names=source_names,
+            target_names=target_names, labeled_index_x=labeled_index_x, labeled_index_y=labeled_index_y, callback=callback,
         )
         for k, v in state.items():
             setattr(self, k, v)
@@ -268,7 +274,7 @@ class Retargeter:
                         X_l[train_rows], Y_l[train_rows], X_u, Y_u, latent_dim=dz, n_neighbors=k,
                         per_column_x=s["per_column_x"], per_column_y=s["per_column_y"],
                         n_unlabeled=s["n_unlabeled"], max_iter=s["max_iter"], theta3_max=s["theta3_max"],
-                        seeds=seeds, labeled_index_x=None, labeled_index_y=None,
+                        prior_weight=s["prior_weight"], seeds=seeds, labeled_index_x=None, labeled_index_y=None,
                     )
                 except ValueError as exc:  # e.g. too few rows for k neighbours
                     log.info("auto: latent_dim=%d n_neighbors=%d skipped (%s)", dz, k, exc)
@@ -494,8 +500,8 @@ class Retargeter:
 # ------------------------------------------------------------------------------------------------------------------
 def _fit_steps(
     X_l, Y_l, X_u, Y_u, *, latent_dim, n_neighbors, per_column_x, per_column_y, n_unlabeled, max_iter,
-    theta3_max, seeds, source_names=None, target_names=None, labeled_index_x=None, labeled_index_y=None,
-    callback=None,
+    theta3_max, seeds, prior_weight=1.0, source_names=None, target_names=None, labeled_index_x=None,
+    labeled_index_y=None, callback=None,
 ) -> dict:
     """The fit chain: normalize → select_unlabeled → build_lle_prior → align_init → train."""
     l = X_l.shape[0]
@@ -519,7 +525,7 @@ def _fit_steps(
     prior = build_lle_prior(Xn_all, Yn_all, l, n_neighbors=n_neighbors)
     Z0 = align_init(prior, latent_dim, random_state=seeds[2])
     model = train(Xn_all, Yn_all, Z0, n_labeled=l, prior=prior, theta3_max=theta3_max, max_iter=max_iter,
-                  callback=callback)
+                  callback=callback, prior_weight=prior_weight)
     return {
         "normalizer_x_": nx,
         "normalizer_y_": ny,
