@@ -161,8 +161,12 @@ def main(argv=None) -> int:
 
         complete = ~np.isnan(data["X_test"]).any(axis=1)
         Xc = np.where(data["observed"], data["X_test"], 0.0)  # GPR cannot take missing values: holes as 0
+        import warnings
+
         t0 = time.perf_counter()
-        g = GPRBaseline(ard=True, n_restarts=2, random_state=0).fit(data["X_l"], data["Y_l"])
+        with warnings.catch_warnings():  # length scales at their bounds: expected with 324 ARD dimensions
+            warnings.simplefilter("ignore")
+            g = GPRBaseline(ard=True, n_restarts=2, random_state=0).fit(data["X_l"], data["Y_l"])
         t_gfit = time.perf_counter() - t0
         t0 = time.perf_counter()
         Yg = g.predict(Xc)
