@@ -220,10 +220,18 @@ def eye_channels(names) -> np.ndarray:
 
 
 def scored_channels(names, exclude_eyes_tongue: bool) -> np.ndarray:
-    """All channels, or all but the 14 eye channels and tongueOut."""
+    """All channels, or all but the 14 eye channels and tongueOut (for the nonlinear rig also its gaze*/blink*
+    parameters, which are made of eye channels)."""
     if not exclude_eyes_tongue:
         return np.ones(len(names), dtype=bool)
-    return ~(eye_channels(names) | (np.asarray(names) == "tongueOut"))
+    eye = np.array([n.startswith(("eye", "gaze", "blink")) for n in names])
+    return ~(eye | (np.asarray(names) == "tongueOut"))
+
+
+def channel_spread(*Ys: np.ndarray) -> np.ndarray:
+    """Per-channel spread for relative scores: the std over the range-of-motion takes' poses (a property of the
+    rig's use, independent of the test take)."""
+    return np.vstack(Ys).std(axis=0)
 
 
 def rms(Y_pred: np.ndarray, Y_true: np.ndarray, channels: np.ndarray | None = None) -> float:

@@ -38,6 +38,7 @@ __all__ = [
     "fit_pose_prior",
     "seen_bounds",
     "marker_pca",
+    "channel_relevance",
     "fit_linear_map",
     "loo_select",
     "solve_frames",
@@ -48,7 +49,7 @@ __all__ = [
 log = logging.getLogger("usdretarget.model.generative")
 
 DEFAULT_NOISE_GRID = tuple(np.logspace(-7.0, -1.0, 13))  # σ² relative to the largest mocap principal variance
-DEFAULT_TAU_GRID = tuple(np.logspace(-2.0, 2.0, 9))  # prior scale of the map relative to the mocap variance
+DEFAULT_TAU_GRID = tuple(np.logspace(-2.0, 4.0, 13))  # prior scale of the map relative to the mocap variance
 
 
 # ----------------------------------------------------------------------------------------------- target space
@@ -176,15 +177,29 @@ def _ridge_pc(Xp: np.ndarray, Yn: np.ndarray, penalties: np.ndarray):
     return _DualRidge(Xp, Yn).solve(penalties)
 
 
-def fit_linear_map(X_l: np.ndarray, Yn_l: np.ndarray, pca: MarkerPCA, *, noise: float, tau: float) -> LinearMap:
+def channel_relevance(Yn_all: np.ndarray) -> np.ndarray:
+    """Unit-free relevance of each standardised channel, r_j = std_j / seen range_j (max 1): how much of its range
+    a channel typically uses.  A channel that is rarely far from rest (small r) gets a smaller a-priori share of
+    the marker motion and a smaller weight in the leave-one-out score; for blend-shape weights (ranges about 1)
+    this equals measuring every channel in the same weight units, for mixed units it stays unit-free."""
+    width = Yn_all.max(axis=0) - Yn_all.min(axis=0)  # standardised: std is 1, so r = 1 / width
+    r = 1.0 / np.maximum(width, 1e-12)
+    return r / r.max()
+
+
+def fit_linear_map(X_l: np.ndarray, Yn_l: np.ndarray, pca: MarkerPCA, *, noise: float, tau: float,
+                   features: np.ndarray | None = None) -> LinearMap:
     """Posterior-mean linear map from the labelled pairs X_l (l, dx), Yn_l (l, d) under the PCA-shaped prior.
 
-    noise: σ² in scene units²; tau: prior scale (rows of UᵀW ~ N(0, τ s_r/d · I)).
+    noise: σ² in scene units²; tau: prior scale (rows of UᵀW ~ N(0, τ s_r/d · F Fᵀ)); features F (d, d) or None
+    (identity), e.g. diag(channel_relevance).
     """
     d = Yn_l.shape[1]
     pen = noise * d / (tau * pca.variances)
     Xp = (X_l - pca.mean) @ pca.components
-    Wp, bp = _ridge_pc(Xp, Yn_l, pen)
+    Wp, bp = _ridge_pc(Xp, Yn_l if features is None else Yn_l @ features.T, pen)
+    if features is not None:
+        Wp = Wp @ features
     return LinearMap(W=pca.components @ Wp, b=pca.mean + pca.components @ bp, noise=float(noise), tau=float(tau))
 
 
@@ -276,12 +291,13 @@ def smooth_frames(X, observed, lmap: LinearMap, prior: PosePrior, lo, hi, *, tim
 
 # ----------------------------------------------------------------------------------------------- selection
 def loo_select(X_l: np.ndarray, Yn_l: np.ndarray, pca: MarkerPCA, prior: PosePrior, lo, hi, *,
-               noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID):
+               noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, channel_weights=None, features=None):
     """Choose (σ², τ) by leave-one-out over the labelled pairs.
 
     For every grid point and left-out pair i, the map is fitted on the other pairs and pose i is predicted by the
     bounded MAP solve from its markers; the score is the mean squared standardised error.  ``noise_grid`` is
-    relative to the largest mocap principal variance.  Returns (noise, tau, scores (len(noise), len(tau))).
+    relative to the largest mocap principal variance; channel_weights (d,) weight each channel's squared error
+    (None: equal, i.e. standardised units).  Returns (noise, tau, scores (len(noise), len(tau))).
     """
     l, d = Yn_l.shape
     if l < 3:
@@ -294,22 +310,25 @@ def loo_select(X_l: np.ndarray, Yn_l: np.ndarray, pca: MarkerPCA, prior: PosePri
     Pm = prior.precision @ prior.mean
     for i in range(l):
         keep = np.arange(l) != i
-        ridge = _DualRidge(Xp[keep], Yn_l[keep])
+        ridge = _DualRidge(Xp[keep], Yn_l[keep] if features is None else Yn_l[keep] @ features.T)
         Hs, gs, combos = [], [], []
         for a, nz in enumerate(noises):
             for b, tau in enumerate(taus):
                 Wp, bp = ridge.solve(nz * d / (tau * pca.variances))
+                if features is not None:
+                    Wp = Wp @ features
                 H = Wp.T @ Wp / nz + prior.precision
                 Hs.append(0.5 * (H + H.T))
                 gs.append((Xp[i] - bp) @ Wp / nz + Pm)
                 combos.append((a, b))
         Y = solve_box_qp(np.stack(Hs), np.stack(gs), lo, hi)
-        err = np.mean((Y - Yn_l[i]) ** 2, axis=1)
+        sq = (Y - Yn_l[i]) ** 2
+        err = np.mean(sq if channel_weights is None else sq * channel_weights, axis=1)
         for (a, b), e in zip(combos, err):
             scores[a, b] += e / l
     a, b = np.unravel_index(np.argmin(scores), scores.shape)
     if a in (0, noises.size - 1) or b in (0, taus.size - 1):
-        log.info("leave-one-out optimum on the edge of the grid (noise index %d, tau index %d)", a, b)
+        log.debug("leave-one-out optimum on the edge of the grid (noise index %d, tau index %d)", a, b)
     return float(noises[a]), float(taus[b]), scores
 
 
@@ -327,13 +346,16 @@ class GenerativeRetargeter:
       temporal_sigma   None (per-frame, default) or σ_t in standardised target units per second: whole-shot
                        smoothing in predict
       frame_rate       frames per second when predict gets times=None
+      channel_weighting "range" (default): the map's prior and the leave-one-out score weight each channel by its
+                       unit-free relevance (channel_relevance); "none": every standardised channel alike
     Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (LinearMap), noise_, tau_, loo_scores_,
     n_features_in_ (dx), n_targets_ (dy).
     """
 
-    def __init__(self, *, prior_shrinkage: float = 0.05, prior_weight: float = 1.0, range_margin: float | None = 0.0,
+    def __init__(self, *, prior_shrinkage: float = 0.05, prior_weight: float = 0.5, range_margin: float | None = 0.0,
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise: float | None = None,
-                 tau: float | None = None, temporal_sigma: float | None = None, frame_rate: float = 30.0):
+                 tau: float | None = None, temporal_sigma: float | None = None, frame_rate: float = 30.0,
+                 channel_weighting: str = "range"):
         self.prior_shrinkage = prior_shrinkage
         self.prior_weight = prior_weight
         self.range_margin = range_margin
@@ -343,6 +365,7 @@ class GenerativeRetargeter:
         self.tau = tau
         self.temporal_sigma = temporal_sigma
         self.frame_rate = frame_rate
+        self.channel_weighting = channel_weighting
 
     def fit(self, X_l, Y_l, X_unlabeled=None, Y_unlabeled=None) -> "GenerativeRetargeter":
         """X_l (l, dx) labelled mocap frames, Y_l (l, dy) their poses; X_unlabeled (m, dx) more mocap frames
@@ -360,6 +383,8 @@ class GenerativeRetargeter:
         if (self.noise is None) != (self.tau is None):
             raise ValueError("noise and tau must be given together (or both left None to select them)")
         self.n_features_in_, self.n_targets_ = X_l.shape[1], Y_l.shape[1]
+        if self.channel_weighting not in ("range", "none"):
+            raise ValueError(f"channel_weighting must be 'range' or 'none', got {self.channel_weighting!r}")
         self.standardizer_ = std = standardize_targets(Y_all)
         Yn_all, Yn_l = std.transform(Y_all), std.transform(Y_l)
         self.prior_ = fit_pose_prior(Yn_all, shrinkage=self.prior_shrinkage, weight=self.prior_weight)
@@ -369,13 +394,20 @@ class GenerativeRetargeter:
         else:
             self.lower_, self.upper_ = seen_bounds(Yn_all, margin=self.range_margin)
         self.pca_ = marker_pca(X_all)
+        if self.channel_weighting == "range":
+            self.relevance_ = channel_relevance(Yn_all)
+            F, cw = np.diag(self.relevance_), self.relevance_**2 / np.mean(self.relevance_**2)
+        else:
+            self.relevance_ = np.ones(Yn_all.shape[1])
+            F, cw = None, None
         if self.noise is None:
             noise, tau, self.loo_scores_ = loo_select(X_l, Yn_l, self.pca_, self.prior_, self.lower_, self.upper_,
-                                                      noise_grid=self.noise_grid, tau_grid=self.tau_grid)
+                                                      noise_grid=self.noise_grid, tau_grid=self.tau_grid,
+                                                      channel_weights=cw, features=F)
         else:
             noise, tau, self.loo_scores_ = float(self.noise), float(self.tau), None
         self.noise_, self.tau_ = noise, tau
-        self.map_ = fit_linear_map(X_l, Yn_l, self.pca_, noise=noise, tau=tau)
+        self.map_ = fit_linear_map(X_l, Yn_l, self.pca_, noise=noise, tau=tau, features=F)
         log.debug("generative fit: l=%d, %d PCs, noise=%.3g, tau=%.3g", X_l.shape[0], self.pca_.variances.size,
                   noise, tau)
         return self
