@@ -13,6 +13,7 @@ import numpy as np
 
 from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port
+from usdretarget.model.train import MAX_ITER
 from usdretarget_nodes.types import NormalizedData, Selection
 
 log = logging.getLogger("usdretarget.nodes.learn")
@@ -31,7 +32,8 @@ class Normalize(Node):
     inputs = (
         Port("training", "TrainingData", required=True),
         Port("perColumnX", "bool", False, doc="divide each marker coordinate by its std (default one shared scale)"),
-        Port("perColumnY", "bool", True, doc="divide each parameter by its std (rigs mixing units, e.g. degrees)"),
+        Port("perColumnY", "bool", False, doc="divide each parameter by its std (use it when the rig mixes units, "
+                                             "e.g. degrees next to 0..1 weights)"),
     )
     outputs = (
         Port("normalized", "NormalizedData"),
@@ -119,8 +121,10 @@ class TrainSGPLVM(Node):
         Port("latents", "Latents", required=True),
         Port("normalizerX", "Normalizer", required=True),
         Port("normalizerY", "Normalizer", required=True),
-        Port("maxIter", "int", 250, doc="L-BFGS-B iterations"),
+        Port("maxIter", "int", MAX_ITER, doc="L-BFGS-B iterations (default: the model's, as Retargeter)"),
         Port("theta3Max", "double", 1e4, doc="bound of each GP's noise precision (normalised units)"),
+        Port("priorWeight", "double", 1.0, doc="weight of the LLE prior in the energy (1 = the paper; 0 = 'auto', "
+                                               "dx + dy)"),
         Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory"),
     )
     outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter"),)
@@ -142,12 +146,16 @@ class TrainSGPLVM(Node):
         ctx.report("training", f"reused {path} (inputs unchanged)")
         return {"model": load_retargeter(path)}
 
-    def compute(self, ctx, selection, prior, latents, normalizerX, normalizerY, maxIter, theta3Max, modelPath):
+    def compute(self, ctx, selection, prior, latents, normalizerX, normalizerY, maxIter, theta3Max, priorWeight,
+                modelPath):
         import time
 
         from usdretarget.model.train import train
 
         sel = selection
+        if priorWeight < 0:
+            raise InputError(f"{self.prim_path}.inputs:priorWeight: must be > 0 (or 0 for 'auto'), got {priorWeight:g}")
+        prior_weight = "auto" if priorWeight == 0 else float(priorWeight)
         bar = ctx.bar(int(maxIter), "training")
         energy = []
 
@@ -160,14 +168,15 @@ class TrainSGPLVM(Node):
         try:
             with bar:
                 model = train(sel.Xn_all, sel.Yn_all, latents, n_labeled=sel.n_labeled, prior=prior,
-                              theta3_max=float(theta3Max), max_iter=int(maxIter), callback=callback)
+                              theta3_max=float(theta3Max), max_iter=int(maxIter), callback=callback,
+                              prior_weight=prior_weight)
         except ValueError as exc:
             raise InputError(f"{self.prim_path}: {exc}") from None
         seconds = time.perf_counter() - start
         r = assemble_retargeter(
             normalizerX, normalizerY, sel, prior, latents, model, latent_dim=latents.shape[1],
             n_neighbors=sel.n_neighbors, n_unlabeled=sel.n_unlabeled, max_iter=int(maxIter),
-            theta3_max=float(theta3Max), random_state=sel.random_state,
+            theta3_max=float(theta3Max), random_state=sel.random_state, prior_weight=prior_weight,
         )
         ctx.report("training", f"{sel.n_labeled} labels + {sel.index_x.size} / {sel.index_y.size} unlabelled, "
                    f"{model.n_iter} iterations in {seconds:.1f} s")
@@ -199,7 +208,7 @@ class LoadModel(Node):
 
 
 def assemble_retargeter(nx, ny, selection, prior, Z0, model, *, latent_dim, n_neighbors, n_unlabeled, max_iter,
-                        theta3_max, random_state):
+                        theta3_max, random_state, prior_weight=1.0):
     """A fitted ``Retargeter`` from the step results (the attributes ``Retargeter.fit`` would set)."""
     from usdretarget.model.retargeter import Retargeter
 
@@ -209,7 +218,7 @@ def assemble_retargeter(nx, ny, selection, prior, Z0, model, *, latent_dim, n_ne
 
     r = Retargeter(latent_dim=latent_dim, n_neighbors=n_neighbors, per_column_x=per_column(nx),
                    per_column_y=per_column(ny), n_unlabeled=n_unlabeled, max_iter=max_iter, theta3_max=theta3_max,
-                   random_state=random_state)
+                   random_state=random_state, prior_weight=prior_weight)
     state = {
         "normalizer_x_": nx, "normalizer_y_": ny, "unlabeled_index_x_": selection.index_x,
         "unlabeled_index_y_": selection.index_y, "prior_": prior, "Z0_": Z0, "model_": model,

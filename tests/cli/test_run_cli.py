@@ -81,7 +81,7 @@ def test_nodes_listing(capsys):
     assert main(["nodes"]) == 0
     text = capsys.readouterr().out
     for name in ("ReadMarkers", "StabilizeHead", "TrainSGPLVM", "SourceMap", "TargetMap", "CompletePose",
-                 "WriteAnimation", "(version 1)", "maxIter: int = 250"):
+                 "WriteAnimation", "LoadModel", "(version 1)", "maxIter: int = "):
         assert name in text
     assert main(["nodes", "--json", "TrainSGPLVM"]) == 0
     data = json.loads(capsys.readouterr().out)

@@ -12,7 +12,7 @@ def reference(evaluated):
     t = res.value("/Graph/Correspondences", "training")
     markers = res.value("/Graph/Stabilize", "markers")
     r = Retargeter(latent_dim=8, n_neighbors=8, per_column_x=False, per_column_y=True, n_unlabeled=100,
-                   max_iter=250, random_state=0)
+                   max_iter=250, theta3_max=1e4, prior_weight=1.0, random_state=0)
     r.fit(t.X_l, t.Y_l, t.X_u, t.Y_u, source_names=t.source_names, target_names=t.target_names,
           labeled_index_x=t.labeled_index_x)
     X, O = markers.flatten()
@@ -91,3 +91,29 @@ def test_complete_pose_node_equals_retargeter(evaluated, reference):
         known[names.index(n)] = True
     np.testing.assert_allclose(pose.values[0], r.complete_pose(values, known), rtol=0, atol=1e-10)
     assert pose.values[0, names.index("jawRotate")] == 12.0
+
+
+def test_prior_weight_auto_equals_retargeter(evaluated):
+    from pxr import Usd
+
+    from usdretarget.graph import EvalContext, default_registry, evaluate, validate_graph
+    from usdretarget.graph.usd_graph import read_graph
+
+    shot = evaluated[0]
+    from pxr import Sdf
+
+    stage = Usd.Stage.Open(str(shot))
+    with Usd.EditContext(stage, stage.GetSessionLayer()):  # priorWeight 0 means "auto"; keep the model in memory
+        train = stage.GetPrimAtPath("/Graph/Train")
+        train.CreateAttribute("inputs:priorWeight", Sdf.ValueTypeNames.Double).Set(0.0)
+        train.GetAttribute("inputs:modelPath").Set("")
+    res = evaluate(validate_graph(read_graph(stage), default_registry()), EvalContext(stage=stage),
+                   targets=["/Graph/TargetMap"])
+    t = res.value("/Graph/Correspondences", "training")
+    markers = res.value("/Graph/Stabilize", "markers")
+    r = Retargeter(per_column_y=True, prior_weight="auto", max_iter=250, random_state=0).fit(
+        t.X_l, t.Y_l, t.X_u, t.Y_u, source_names=t.source_names, target_names=t.target_names,
+        labeled_index_x=t.labeled_index_x)
+    X, O = markers.flatten()
+    np.testing.assert_allclose(res.value("/Graph/TargetMap", "animation").values,
+                               r.predict(X, O, times=markers.seconds), rtol=0, atol=1e-10)
