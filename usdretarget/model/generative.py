@@ -42,6 +42,7 @@ __all__ = [
     "fit_linear_map",
     "loo_select",
     "solve_frames",
+    "hidden_marker_weights",
     "smooth_frames",
     "GenerativeRetargeter",
 ]
@@ -212,50 +213,88 @@ def _map_system(W_o: np.ndarray, r_o: np.ndarray, noise: float, prior: PosePrior
     return 0.5 * (H + H.T), g
 
 
-def solve_frames(X: np.ndarray, observed: np.ndarray | None, lmap: LinearMap, prior: PosePrior, lo, hi) -> np.ndarray:
+def _frame_groups(X, observed, weights, lmap: LinearMap, prior: PosePrior):
+    """Yield (rows, H, g) of the per-frame MAP systems.  weights (T, dx) relative precisions of each coordinate
+    (1 observed, 0 unobserved, in between a pseudo-observation) or None (then ``observed`` or everything)."""
+    T = X.shape[0]
+    if weights is None and observed is None:
+        H, g = _map_system(lmap.W, X - lmap.b, lmap.noise, prior)
+        yield np.arange(T), H, g
+        return
+    if weights is None:
+        weights = observed.astype(np.float64)
+    binary = np.all((weights == 0.0) | (weights == 1.0), axis=1)
+    rows_b = np.flatnonzero(binary)
+    if rows_b.size:
+        patterns, inverse = np.unique(weights[rows_b] > 0, axis=0, return_inverse=True)
+        inverse = np.asarray(inverse).reshape(-1)
+        for p, obs in enumerate(patterns):
+            rows = rows_b[inverse == p]
+            cols = np.flatnonzero(obs)
+            H, g = _map_system(lmap.W[cols], X[np.ix_(rows, cols)] - lmap.b[cols], lmap.noise, prior)
+            yield rows, H, g
+    rows_w = np.flatnonzero(~binary)
+    for start in range(0, rows_w.size, 256):
+        rows = rows_w[start:start + 256]
+        w = weights[rows] / lmap.noise  # (k, dx)
+        H = np.einsum("jd,kj,je->kde", lmap.W, w, lmap.W) + prior.precision
+        g = (w * (X[rows] - lmap.b)) @ lmap.W + prior.precision @ prior.mean
+        yield rows, 0.5 * (H + np.swapaxes(H, 1, 2)), g
+
+
+def solve_frames(X: np.ndarray, observed: np.ndarray | None, lmap: LinearMap, prior: PosePrior, lo, hi, *,
+                 weights: np.ndarray | None = None) -> np.ndarray:
     """Bounded MAP pose of every frame: X (T, dx) scene units, observed (T, dx) bool or None (all) -> Yn (T, d).
 
-    Unobserved coordinates are never read.  Frames sharing an observation pattern share one Hessian; a frame
-    with nothing observed gets the prior's bounded mode.
+    Unobserved coordinates are never read (their rows of the map are dropped).  ``weights`` (T, dx), when given,
+    replaces ``observed``: the precision of each coordinate relative to 1/σ² (0 = unobserved).  Frames sharing an
+    observation pattern share one Hessian; a frame with nothing observed gets the prior's bounded mode.
     """
-    T = X.shape[0]
-    d = lmap.W.shape[1]
-    out = np.empty((T, d))
-    if observed is None:
-        H, g = _map_system(lmap.W, X - lmap.b, lmap.noise, prior)
-        return solve_box_qp(H, g, lo, hi)
-    patterns, inverse = np.unique(observed, axis=0, return_inverse=True)
-    inverse = np.asarray(inverse).reshape(-1)
-    for p, obs in enumerate(patterns):
-        rows = np.flatnonzero(inverse == p)
-        cols = np.flatnonzero(obs)
-        H, g = _map_system(lmap.W[cols], X[np.ix_(rows, cols)] - lmap.b[cols], lmap.noise, prior)
+    out = np.empty((X.shape[0], lmap.W.shape[1]))
+    for rows, H, g in _frame_groups(X, observed, weights, lmap, prior):
         out[rows] = solve_box_qp(H, g, lo, hi)
     return out
 
 
-def _frame_terms(X, observed, lmap, prior):
+def _frame_terms(X, observed, lmap, prior, weights=None):
     """Per-frame (H_t, g_t) stacks for the joint (smoothed) objective."""
     T, d = X.shape[0], lmap.W.shape[1]
     Hs = np.empty((T, d, d))
     gs = np.empty((T, d))
-    if observed is None:
-        H, g = _map_system(lmap.W, X - lmap.b, lmap.noise, prior)
-        Hs[:] = H
-        return Hs, g
-    patterns, inverse = np.unique(observed, axis=0, return_inverse=True)
-    inverse = np.asarray(inverse).reshape(-1)
-    for p, obs in enumerate(patterns):
-        rows = np.flatnonzero(inverse == p)
-        cols = np.flatnonzero(obs)
-        H, g = _map_system(lmap.W[cols], X[np.ix_(rows, cols)] - lmap.b[cols], lmap.noise, prior)
+    for rows, H, g in _frame_groups(X, observed, weights, lmap, prior):
         Hs[rows] = H
         gs[rows] = g
     return Hs, gs
 
 
+def hidden_marker_weights(X: np.ndarray, observed: np.ndarray, times_s: np.ndarray, noise: float,
+                          marker_var: np.ndarray):
+    """Pseudo-observations for hidden marker coordinates: the last observed value, trusted less the longer ago it
+    was seen (a random walk): variance σ² + min(q_j · gap_s, v_j), q_j the mean squared velocity of coordinate j
+    over the observed consecutive frames (scene units² per second), v_j its variance over the training frames.
+
+    X (T, dx) with hidden entries arbitrary (never read), observed (T, dx) bool, times_s (T,) increasing.
+    Returns (X_filled (T, dx), weights (T, dx) relative precisions: 1 observed, 0 never seen before, else < 1).
+    """
+    T = X.shape[0]
+    idx = np.where(observed, np.arange(T)[:, None], -1)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    seen = idx >= 0
+    last = np.where(seen, idx, 0)
+    X_filled = np.where(observed, X, np.take_along_axis(np.where(observed, X, 0.0), last, axis=0))
+    dt = np.diff(times_s)
+    both = observed[1:] & observed[:-1]
+    inc = np.where(both, (np.diff(np.where(observed, X, 0.0), axis=0) ** 2) / dt[:, None], 0.0)
+    q = inc.sum(axis=0) / np.maximum(both.sum(axis=0), 1)
+    gap = times_s[:, None] - times_s[last]
+    var = noise + np.minimum(q[None, :] * gap, marker_var[None, :])
+    weights = np.where(observed, 1.0, np.where(seen, noise / var, 0.0))
+    return X_filled, weights
+
+
 def smooth_frames(X, observed, lmap: LinearMap, prior: PosePrior, lo, hi, *, times_s: np.ndarray,
-                  temporal_sigma: float, Y0: np.ndarray | None = None, max_iter: int = 500) -> np.ndarray:
+                  temporal_sigma: float, Y0: np.ndarray | None = None, max_iter: int = 500,
+                  weights: np.ndarray | None = None) -> np.ndarray:
     """Whole-shot bounded MAP with the temporal term Σ_t ‖y_t − y_{t−1}‖² / (2 (σ_t Δt_t)²).
 
     temporal_sigma: σ_t, standardised target units per second.  times_s (T,) increasing seconds.  Solved with
@@ -263,14 +302,14 @@ def smooth_frames(X, observed, lmap: LinearMap, prior: PosePrior, lo, hi, *, tim
     """
     T, d = X.shape[0], lmap.W.shape[1]
     if Y0 is None:
-        Y0 = solve_frames(X, observed, lmap, prior, lo, hi)
+        Y0 = solve_frames(X, observed, lmap, prior, lo, hi, weights=weights)
     if T < 2:
         return Y0
     dt = np.diff(times_s)
     if np.any(dt <= 0):
         raise ValueError("times must be strictly increasing")
     wts = 1.0 / (temporal_sigma * dt) ** 2  # (T-1,)
-    Hs, gs = _frame_terms(X, observed, lmap, prior)
+    Hs, gs = _frame_terms(X, observed, lmap, prior, weights)
 
     def fun(v):
         Y = v.reshape(T, d)
@@ -346,6 +385,7 @@ class GenerativeRetargeter:
       temporal_sigma   None (per-frame, default) or σ_t in standardised target units per second: whole-shot
                        smoothing in predict
       frame_rate       frames per second when predict gets times=None
+      hidden           "walk" (default) or "drop": how predict treats hidden markers (see predict)
       channel_weighting "range" (default): the map's prior and the leave-one-out score weight each channel by its
                        unit-free relevance (channel_relevance); "none": every standardised channel alike
     Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (LinearMap), noise_, tau_, loo_scores_,
@@ -355,7 +395,7 @@ class GenerativeRetargeter:
     def __init__(self, *, prior_shrinkage: float = 0.05, prior_weight: float = 0.5, range_margin: float | None = 0.0,
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise: float | None = None,
                  tau: float | None = None, temporal_sigma: float | None = None, frame_rate: float = 30.0,
-                 channel_weighting: str = "range"):
+                 channel_weighting: str = "range", hidden: str = "walk"):
         self.prior_shrinkage = prior_shrinkage
         self.prior_weight = prior_weight
         self.range_margin = range_margin
@@ -366,6 +406,7 @@ class GenerativeRetargeter:
         self.temporal_sigma = temporal_sigma
         self.frame_rate = frame_rate
         self.channel_weighting = channel_weighting
+        self.hidden = hidden
 
     def fit(self, X_l, Y_l, X_unlabeled=None, Y_unlabeled=None) -> "GenerativeRetargeter":
         """X_l (l, dx) labelled mocap frames, Y_l (l, dy) their poses; X_unlabeled (m, dx) more mocap frames
@@ -394,6 +435,7 @@ class GenerativeRetargeter:
         else:
             self.lower_, self.upper_ = seen_bounds(Yn_all, margin=self.range_margin)
         self.pca_ = marker_pca(X_all)
+        self.marker_var_ = X_all.var(axis=0)
         if self.channel_weighting == "range":
             self.relevance_ = channel_relevance(Yn_all)
             F, cw = np.diag(self.relevance_), self.relevance_**2 / np.mean(self.relevance_**2)
@@ -424,18 +466,27 @@ class GenerativeRetargeter:
     def predict(self, X, observed=None, times=None) -> np.ndarray:
         """Target poses (T, dy) for mocap frames X (T, dx) scene units.
 
-        observed (T, dx) bool: coordinates to use (None: ~isnan(X)); masked values are never read.
-        times (T,) seconds for the temporal term (None: consecutive frames at frame_rate).
+        observed (T, dx) bool: coordinates to use (None: ~isnan(X)); masked values are never read.  With
+        hidden="walk" (default) a hidden coordinate still counts as its last observed value, with a variance
+        growing with the time since (hidden_marker_weights); hidden="drop" ignores it.
+        times (T,) seconds (None: consecutive frames at frame_rate): the hidden-marker walk and the temporal term.
         """
+        if self.hidden not in ("walk", "drop"):
+            raise ValueError(f"hidden must be 'walk' or 'drop', got {self.hidden!r}")
         Xf, obs = self._check_X(X, observed)
-        Yn = solve_frames(Xf, obs, self.map_, self.prior_, self.lower_, self.upper_)
+        T = Xf.shape[0]
+        t = np.arange(T) / self.frame_rate if times is None else np.asarray(times, dtype=np.float64)
+        if t.shape != (T,):
+            raise ValueError(f"times must have shape ({T},), got {t.shape}")
+        weights = None
+        if obs is not None and self.hidden == "walk" and T > 1:
+            if np.any(np.diff(t) <= 0):
+                raise ValueError("times must be strictly increasing")
+            Xf, weights = hidden_marker_weights(Xf, obs, t, self.map_.noise, self.marker_var_)
+        Yn = solve_frames(Xf, obs, self.map_, self.prior_, self.lower_, self.upper_, weights=weights)
         if self.temporal_sigma is not None:
-            T = Xf.shape[0]
-            t = np.arange(T) / self.frame_rate if times is None else np.asarray(times, dtype=np.float64)
-            if t.shape != (T,):
-                raise ValueError(f"times must have shape ({T},), got {t.shape}")
             Yn = smooth_frames(Xf, obs, self.map_, self.prior_, self.lower_, self.upper_, times_s=t,
-                               temporal_sigma=float(self.temporal_sigma), Y0=Yn)
+                               temporal_sigma=float(self.temporal_sigma), Y0=Yn, weights=weights)
         return self.standardizer_.inverse_transform(Yn)
 
     def reconstruct_markers(self, Y) -> np.ndarray:
