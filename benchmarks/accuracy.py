@@ -282,10 +282,46 @@ class Runner:
                 self.save()
 
     def summarise(self):
+        return summarise(self.results)
+
+    def save(self):
+        summ, timing = self.summarise()
+        out = {**self.results, "summary": summ, "timing": timing}
+        out.pop("timing_s", None)
+        write_json(out, Path(self.args.out))
+
+
+def write_json(out: dict, path: Path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(out, indent=1))
+    tmp.replace(path)
+
+
+def merge_results(paths) -> dict:
+    """Raw results of several runs (same protocol and seed, so the same draws) merged method by method."""
+    merged = {e: {} for e in EXPERIMENTS}
+    merged["runs"] = []
+    timing = {}
+    for p in paths:
+        d = json.loads(Path(p).read_text())
+        merged["runs"].append({"file": Path(p).name, "protocol": d.get("protocol")})
+        for e in EXPERIMENTS:
+            for take, by_m in d.get(e, {}).items():
+                for m, cells in by_m.items():
+                    merged[e].setdefault(take, {}).setdefault(m, {}).update(cells)
+        timing.update(d.get("timing", {}))
+    merged["timing_merged"] = timing
+    return merged
+
+
+if True:  # keep the summary code at module level (used by Runner and --merge)
+    def summarise(results):
         """Per cell mean ± SE and the paired comparison of each method with the best baseline of that cell."""
+        self_results = results
         summ = {}
         for exp, metric_keys in (("labels", ("rms", "rms_noeye")), ("nonlinear", ("rel", "rel_noeye"))):
-            for take, by_method in self.results.get(exp, {}).items():
+            for take, by_method in self_results.get(exp, {}).items():
                 for metric in metric_keys:
                     ls = sorted({int(x) for cells in by_method.values() for x in cells})
                     for l in ls:
@@ -297,7 +333,7 @@ class Runner:
                             if best and m.split("(")[0] in SEMI_SUPERVISED and len(v) == len(base[best]):
                                 row[m]["vs_best_baseline"] = {"baseline": best, **paired(v, base[best])}
                         summ.setdefault(exp, {}).setdefault(take, {}).setdefault(metric, {})[str(l)] = row
-        for take, by_method in self.results.get("occlusion", {}).items():
+        for take, by_method in self_results.get("occlusion", {}).items():
             for m, cells in by_method.items():
                 for l, c in cells.items():
                     if c["complete"]:
@@ -305,23 +341,15 @@ class Runner:
                             "complete": mean_se(c["complete"]), "occluded": mean_se(c["occluded"]),
                             "ratio": float(np.mean(c["occluded"]) / np.mean(c["complete"])),
                             "ratio_noeye": float(np.mean(c["occluded_noeye"]) / np.mean(c["complete_noeye"]))}
-        for take, by_method in self.results.get("unlabeled", {}).items():
+        for take, by_method in self_results.get("unlabeled", {}).items():
             for m, cells in by_method.items():
                 for c, v in cells.items():
                     summ.setdefault("unlabeled", {}).setdefault(take, {}).setdefault(m, {})[c] = mean_se(v["rms"])
         timing = {m: {"fit_s": float(np.mean([t[0] for t in v])), "predict_s": float(np.mean([t[1] for t in v]))}
-                  for m, v in self.results["timing_s"].items()}
+                  for m, v in self_results.get("timing_s", {}).items()}
+        timing.update(self_results.get("timing_merged", {}))
         return summ, timing
 
-    def save(self):
-        summ, timing = self.summarise()
-        out = {**self.results, "summary": summ, "timing": timing}
-        out.pop("timing_s", None)
-        path = Path(self.args.out)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(out, indent=1))
-        tmp.replace(path)
 
 
 # ----------------------------------------------------------------------------------------------- reporting
@@ -440,6 +468,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(fp.RESULTS_DIR / "accuracy.json"))
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--merge", nargs="+", metavar="JSON", help="merge earlier runs' JSON (same seed/draws) into "
+                    "--out, print the tables and plot; runs nothing")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
     warnings.filterwarnings("ignore", module="sklearn")
@@ -452,6 +482,17 @@ def main(argv=None) -> int:
     for e in args.experiments:
         if e not in EXPERIMENTS:
             ap.error(f"--experiments: unknown {e!r} (known: {', '.join(EXPERIMENTS)})")
+    if args.merge:
+        merged = merge_results(args.merge)
+        summ, timing = summarise(merged)
+        write_json({**merged, "summary": summ, "timing": timing}, Path(args.out))
+        print_tables(summ)
+        print("\nseconds per fit / predict:", {m: (round(v["fit_s"], 2), round(v["predict_s"], 2))
+                                               for m, v in timing.items()})
+        if not args.no_plots:
+            for p in plot(summ, Path(args.out).parent, Path(args.out).stem):
+                print("PNG:", p)
+        return 0
     root = fp.facedata_root()
     if root is None:
         print("../shared/facedata not found (set USDRETARGET_FACEDATA): accuracy benchmark skipped")

@@ -168,8 +168,10 @@ def _deform_markers(rig, ict_weights: np.ndarray, ids: np.ndarray, chunk: int = 
     return out
 
 
-def load_take(root: Path, take: str, *, cache_dir: Path = CACHE_DIR, noise_m: float = NOISE_M) -> Take:
-    """Curves, noisy markers and times of ``take`` (cached npz keyed by take, noise and cache version)."""
+def load_take(root: Path, take: str, *, cache_dir: Path | None = None, noise_m: float = NOISE_M) -> Take:
+    """Curves, noisy markers and times of ``take`` (cached npz keyed by take, noise and cache version, under
+    ``cache_dir`` or the module's CACHE_DIR)."""
+    cache_dir = Path(CACHE_DIR if cache_dir is None else cache_dir)
     key = hashlib.sha1(f"{take}|{noise_m}|{CACHE_VERSION}|{N_EXTRA_MARKERS}".encode()).hexdigest()[:10]
     path = cache_dir / f"markers_{take}_{key}.npz"
     if path.is_file():
