@@ -278,3 +278,17 @@ def test_temporal_smoothing_objective_and_limits():
 def test_prior_type():
     pr = fit_pose_prior(np.random.default_rng(0).normal(size=(20, 3)))
     assert isinstance(pr, PosePrior)
+
+
+def test_to_arrays_roundtrip_through_npz(tmp_path):
+    X, Y = _problem(seed=12, noise=0.02)
+    m = GenerativeRetargeter(temporal_sigma=None).fit(X[:15], Y[:15], X[100:200], Y[200:300])
+    path = tmp_path / "gen.npz"
+    np.savez(path, **m.to_arrays())
+    with np.load(path, allow_pickle=False) as z:
+        m2 = GenerativeRetargeter.from_arrays({k: z[k] for k in z.files})
+    Xt = X[300:340].copy()
+    Xt[5:20, :6] = np.nan
+    np.testing.assert_allclose(m2.predict(Xt), m.predict(Xt), atol=1e-12)
+    with pytest.raises(ValueError, match="not a generative"):
+        GenerativeRetargeter.from_arrays({"format_version": 2})

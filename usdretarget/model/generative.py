@@ -493,3 +493,60 @@ class GenerativeRetargeter:
         """Markers the model expects for poses Y (T, dy): (T, dx) scene units (fills missing markers)."""
         Yn = self.standardizer_.transform(np.atleast_2d(np.asarray(Y, dtype=np.float64)))
         return Yn @ self.map_.W.T + self.map_.b
+
+    # ---- persistence (flat arrays, JSON/USD/npz friendly) -------------------------------------------------------
+    _HYPER = ("prior_shrinkage", "prior_weight", "range_margin", "noise_grid", "tau_grid", "noise", "tau",
+              "temporal_sigma", "frame_rate", "channel_weighting", "hidden")
+
+    def to_arrays(self) -> dict:
+        """Fitted state as a flat dict of numpy arrays / scalars / strings (``format_version`` included);
+        ``GenerativeRetargeter.from_arrays`` rebuilds a model with identical predictions."""
+        if not hasattr(self, "map_"):
+            raise ValueError("GenerativeRetargeter is not fitted: call fit first")
+        d = {"format_version": 1, "model": "generative"}
+        for k in self._HYPER:
+            v = getattr(self, k)
+            d[f"param_{k}"] = "none" if v is None else (np.asarray(v, dtype=np.float64) if k.endswith("grid") else v)
+        std, pr, lm = self.standardizer_, self.prior_, self.map_
+        d.update({
+            "std_mean": std.mean, "std_scale": std.scale, "std_constant": std.constant,
+            "prior_mean": pr.mean, "prior_cov": pr.cov, "prior_precision": pr.precision,
+            "lower": self.lower_, "upper": self.upper_,
+            "pca_mean": self.pca_.mean, "pca_components": self.pca_.components, "pca_variances": self.pca_.variances,
+            "marker_var": self.marker_var_, "relevance": self.relevance_,
+            "map_W": lm.W, "map_b": lm.b, "map_noise": lm.noise, "map_tau": lm.tau,
+            "n_features_in": self.n_features_in_, "n_targets": self.n_targets_,
+        })
+        return d
+
+    @classmethod
+    def from_arrays(cls, d: dict) -> "GenerativeRetargeter":
+        """Inverse of to_arrays."""
+        if int(d.get("format_version", 0)) != 1 or str(d.get("model", "")) != "generative":
+            raise ValueError("from_arrays: not a generative model (format_version 1) dictionary")
+
+        def param(k):
+            v = d[f"param_{k}"]
+            if isinstance(v, str) and v == "none" or (isinstance(v, np.ndarray) and v.dtype.kind == "U"
+                                                      and str(v) == "none"):
+                return None
+            if k.endswith("grid"):
+                return tuple(np.asarray(v, dtype=np.float64))
+            if k in ("channel_weighting", "hidden"):
+                return str(v)
+            return float(v)
+
+        m = cls(**{k: param(k) for k in cls._HYPER})
+        m.standardizer_ = TargetStandardizer(mean=np.asarray(d["std_mean"]), scale=np.asarray(d["std_scale"]),
+                                             constant=np.asarray(d["std_constant"], dtype=bool))
+        m.prior_ = PosePrior(mean=np.asarray(d["prior_mean"]), cov=np.asarray(d["prior_cov"]),
+                             precision=np.asarray(d["prior_precision"]))
+        m.lower_, m.upper_ = np.asarray(d["lower"]), np.asarray(d["upper"])
+        m.pca_ = MarkerPCA(mean=np.asarray(d["pca_mean"]), components=np.asarray(d["pca_components"]),
+                           variances=np.asarray(d["pca_variances"]))
+        m.marker_var_, m.relevance_ = np.asarray(d["marker_var"]), np.asarray(d["relevance"])
+        m.map_ = LinearMap(W=np.asarray(d["map_W"]), b=np.asarray(d["map_b"]), noise=float(d["map_noise"]),
+                           tau=float(d["map_tau"]))
+        m.noise_, m.tau_, m.loo_scores_ = m.map_.noise, m.map_.tau, None
+        m.n_features_in_, m.n_targets_ = int(d["n_features_in"]), int(d["n_targets"])
+        return m
