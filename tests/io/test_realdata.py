@@ -54,7 +54,7 @@ def test_real_shot_runs_and_matches_the_benchmark(facedata, tmp_path, monkeypatc
     # a real retargeting: clearly better than the benchmark's "mean" method (mean of the training poses)
     mean_pose = np.vstack([L.curves[d.labels[:20]], P.curves[d.unlabeled_target]]).mean(0)
     assert rms(Y_run, truth) < 0.85 * rms(np.tile(mean_pose, (truth.shape[0], 1)), truth)
-    model = Retargeter(random_state=0).fit(L.markers[d.labels[:20]], L.curves[d.labels[:20]],
+    model = Retargeter(config="sgplvm", random_state=0).fit(L.markers[d.labels[:20]], L.curves[d.labels[:20]],
                                            T.markers[d.unlabeled_source], P.curves[d.unlabeled_target])
     Y_bench = np.clip(model.predict(T.markers[:100], times=T.times_s[:100]), 0.0, 1.0)  # the run clamps weights
     assert abs(rms(Y_run, truth) - rms(Y_bench, truth)) < 0.02 * rms(Y_bench, truth)

@@ -26,7 +26,7 @@ def _data(seed=0):
 def fitted():
     Xl, Yl, Xu, Yu, _ = _data()
     names_x = [f"m{i // 3}.{'xyz'[i % 3]}" for i in range(12)]
-    return Retargeter(latent_dim=2, sigma_t=np.inf, random_state=0).fit(
+    return Retargeter(config="sgplvm", latent_dim=2, sigma_t=np.inf, random_state=0).fit(
         Xl, Yl, Xu, Yu, source_names=names_x, target_names=list("abcde"), labeled_index_x=np.arange(5, 200, 20)
     )
 

@@ -43,7 +43,7 @@ def data():
 @pytest.fixture(scope="module")
 def fitted(data):
     Xl, Yl, Xu, Yu, _, _ = data
-    return Retargeter(latent_dim=2, random_state=0).fit(Xl, Yl, Xu, Yu)
+    return Retargeter(config="sgplvm", latent_dim=2, random_state=0).fit(Xl, Yl, Xu, Yu)
 
 
 def test_fit_equals_the_steps_chained_by_hand(data, fitted):
@@ -73,7 +73,7 @@ def test_fit_equals_the_steps_chained_by_hand(data, fitted):
 
 def test_fixed_random_state_is_reproducible(data, fitted):
     Xl, Yl, Xu, Yu, Xt, _ = data
-    again = Retargeter(latent_dim=2, random_state=0).fit(Xl, Yl, Xu, Yu)
+    again = Retargeter(config="sgplvm", latent_dim=2, random_state=0).fit(Xl, Yl, Xu, Yu)
     np.testing.assert_array_equal(again.model_.Z, fitted.model_.Z)
     np.testing.assert_array_equal(again.predict(Xt), fitted.predict(Xt))
 
@@ -81,7 +81,7 @@ def test_fixed_random_state_is_reproducible(data, fitted):
 def test_semi_supervised_beats_supervised_with_few_labels():
     for seed in (0, 3):
         Xl, Yl, Xu, Yu, Xt, Yt = loop_problem(seed=seed, n_lab=10)
-        semi = Retargeter(latent_dim=2, mode="independent", random_state=0).fit(Xl, Yl, Xu, Yu)
+        semi = Retargeter(config="sgplvm", latent_dim=2, mode="independent", random_state=0).fit(Xl, Yl, Xu, Yu)
         sup = SupervisedSGPLVM(latent_dim=2, mode="independent", random_state=0).fit(Xl, Yl)
         e_semi = np.sqrt(np.mean((semi.predict(Xt) - Yt) ** 2))
         e_sup = np.sqrt(np.mean((sup.predict(Xt) - Yt) ** 2))
@@ -115,7 +115,7 @@ def test_modes_missing_markers_and_outputs(data, fitted):
 def test_constant_columns_are_predicted_as_their_constant():
     Xl, Yl, Xu, Yu, Xt, _ = loop_problem(seed=1, n_test=20)
     add_const = lambda A, c: np.hstack([A, np.full((A.shape[0], 1), c)])  # noqa: E731
-    r = Retargeter(latent_dim=2, per_column_y=True, random_state=0).fit(
+    r = Retargeter(config="sgplvm", latent_dim=2, per_column_y=True, random_state=0).fit(
         add_const(Xl, 0.5), add_const(Yl, 7.0), add_const(Xu, 0.5), add_const(Yu, 7.0)
     )
     assert r.normalizer_x_.constant[-1] and r.normalizer_y_.constant[-1]
@@ -141,7 +141,7 @@ def test_config_paper_and_defaults():
     r = Retargeter(latent_dim=2, theta3_max=50.0, per_column_y=True, config="paper", random_state=0).fit(Xl, Yl, Xu, Yu)
     assert r.latent_dim_ == 8 and r.settings_["theta3_max"] == 1e8 and not r.normalizer_y_.scale.std() > 0
     assert r.model_.info["theta3_max"] == 1e8
-    r2 = Retargeter(config={"theta3_max": 50.0}, latent_dim=2, random_state=0).fit(Xl, Yl, Xu, Yu)
+    r2 = Retargeter(config={"base": "sgplvm", "theta3_max": 50.0}, latent_dim=2, random_state=0).fit(Xl, Yl, Xu, Yu)
     assert r2.model_.theta_x[2] <= 50.0 + 1e-9
     doc = Retargeter.__doc__
     for default in ("latent_dim=8", "n_neighbors=8", 'mode="online"', "sigma_c=None", "theta3_max=1e4"):
@@ -156,7 +156,7 @@ def test_auto_latent_dim_and_neighbors(monkeypatch):
     monkeypatch.setattr(retargeter_module, "AUTO_LATENT_DIMS", (1, 2))
     monkeypatch.setattr(retargeter_module, "AUTO_NEIGHBORS", (6, 8))
     Xl, Yl, Xu, Yu, Xt, Yt = loop_problem(seed=0, n_lab=12)
-    r = Retargeter(latent_dim="auto", n_neighbors="auto", n_unlabeled=60, max_iter=80, random_state=0)
+    r = Retargeter(config="sgplvm", latent_dim="auto", n_neighbors="auto", n_unlabeled=60, max_iter=80, random_state=0)
     r.fit(Xl, Yl, Xu, Yu)
     res = r.cv_results_
     assert set(res["latent_dim"]) == {1, 2} and set(res["n_neighbors"]) == {6, 8}
@@ -182,7 +182,7 @@ def test_input_errors(data, fitted):
     with pytest.raises(ValueError, match="Y_unlabeled"):
         Retargeter().fit(Xl, Yl, Xu, Yu[:, :-1])
     with pytest.raises(ValueError, match="n_neighbors"):
-        Retargeter(latent_dim=2, n_neighbors=20).fit(Xl, Yl)  # 10 labels, no unlabelled data
+        Retargeter(config="sgplvm", latent_dim=2, n_neighbors=20).fit(Xl, Yl)  # 10 labels, no unlabelled data
     with pytest.raises(ValueError, match="not fitted"):
         Retargeter().predict(Xt)
     with pytest.raises(ValueError, match="X must have"):

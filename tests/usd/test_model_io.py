@@ -250,7 +250,7 @@ def test_retargeter_round_trip_gives_identical_predictions(tmp_path):
     X = latent @ rng.standard_normal((2, 9)) + 0.01 * rng.standard_normal((60, 9))
     Y = np.tanh(latent @ rng.standard_normal((2, 4)))
     lab = np.arange(0, 60, 6)
-    r = Retargeter(latent_dim=2, n_neighbors=4, n_unlabeled=20, max_iter=30, random_state=0)
+    r = Retargeter(config="sgplvm", latent_dim=2, n_neighbors=4, n_unlabeled=20, max_iter=30, random_state=0)
     r.fit(X[lab], Y[lab], X_unlabeled=X, Y_unlabeled=None, target_names=list("abcd"))
     path = save_retargeter(tmp_path / "model.usdc", r, input_hash=input_hash_of(X, Y), meters_per_unit=0.01)
     loaded, meta = load_retargeter(path, meters_per_unit=0.01, return_metadata=True)

@@ -39,8 +39,7 @@ __all__ = ["Retargeter", "FORMAT_VERSION", "PAPER_CONFIG", "DEFAULT_CONFIG", "CO
 
 log = logging.getLogger("usdretarget.model.retargeter")
 
-FORMAT_VERSION = 2  # 1: the shared GPLVM layout (still written for it, unchanged); 2: the generative family
-SGPLVM_FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2 adds "family" ("sgplvm" | "generative"); 1 (no family: the shared GPLVM) still loads
 #: The configuration ``Retargeter()`` uses (config=None).  "generative" measured best on real data (issue 6:
 #: ~0.87 / 0.79 of the best baseline's RMS at 10 / 20 labels against ~1.0 / 0.94 for the shared GPLVM).
 DEFAULT_CONFIG = "generative"
@@ -608,7 +607,7 @@ class Retargeter:
             return self._to_arrays_generative()
         m = self.model_
         d = {
-            "format_version": SGPLVM_FORMAT_VERSION,
+            "format_version": FORMAT_VERSION,
             "class": type(self).__name__,
             "family": "sgplvm",
             "params_json": json.dumps(_jsonable(self.get_params())),
