@@ -134,7 +134,7 @@ def main(argv=None) -> int:
                                                   "numpy": np.__version__, "blas": _blas_info()}}
 
     def fit():
-        return Retargeter(latent_dim=8, random_state=0).fit(
+        return Retargeter(config="sgplvm", latent_dim=8, random_state=0).fit(
             data["X_l"], data["Y_l"], data["X_u"], data["Y_u"], labeled_index_x=data["labeled_index"]
         )
 
@@ -185,7 +185,7 @@ def main(argv=None) -> int:
 
     if args.auto:
         t0 = time.perf_counter()
-        ra = Retargeter(latent_dim="auto", random_state=0).fit(
+        ra = Retargeter(config="sgplvm", latent_dim="auto", random_state=0).fit(
             data["X_l"], data["Y_l"], data["X_u"], data["Y_u"], labeled_index_x=data["labeled_index"]
         )
         t_auto = time.perf_counter() - t0
