@@ -33,6 +33,7 @@ __all__ = [
     "reconstruct_markers",
     "posterior_covariance",
     "complete_pose_generative",
+    "assemble_generative",
 ]
 
 GENERATIVE_MODES = ("online", "offline", "independent")
@@ -135,3 +136,16 @@ def complete_pose_generative(gen: GenerativeRetargeter, values_n: np.ndarray, kn
     g = Puu @ m[u] - P[np.ix_(u, known)] @ (values_n[known] - m[known])
     y[u] = solve_box_qp(Puu, g[None, :], gen.lower_[u], gen.upper_[u])[0]
     return y
+
+
+def assemble_generative(*, standardizer, prior, lower, upper, pca, marker_var, relevance, linear_map,
+                        loo_scores=None, **hyper) -> GenerativeRetargeter:
+    """A fitted GenerativeRetargeter from the results of its fit steps (the attributes ``fit`` sets), for graphs
+    that run the steps one node each.  ``hyper``: its constructor keywords (prior_shrinkage, prior_weight, ...)."""
+    gen = GenerativeRetargeter(**hyper)
+    gen.standardizer_, gen.prior_ = standardizer, prior
+    gen.lower_, gen.upper_ = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
+    gen.pca_, gen.marker_var_, gen.relevance_ = pca, np.asarray(marker_var, dtype=np.float64), relevance
+    gen.map_, gen.noise_, gen.tau_, gen.loo_scores_ = linear_map, linear_map.noise, linear_map.tau, loo_scores
+    gen.n_features_in_, gen.n_targets_ = int(linear_map.W.shape[0]), int(standardizer.mean.shape[0])
+    return gen

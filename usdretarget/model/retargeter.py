@@ -367,6 +367,22 @@ class Retargeter:
         self.settings_["latent_dim"] = self.latent_dim_
         return self
 
+    @classmethod
+    def from_generative(cls, gen: GenerativeRetargeter, *, source_names=None, target_names=None,
+                        unlabeled_index_x=None, unlabeled_index_y=None, **params) -> "Retargeter":
+        """A fitted generative-family Retargeter around a fitted GenerativeRetargeter (e.g. assembled by graph
+        nodes from the fit steps); ``params`` are Retargeter constructor keywords (mapping options)."""
+        if not isinstance(gen, GenerativeRetargeter) or not hasattr(gen, "map_"):
+            raise ValueError("gen must be a fitted GenerativeRetargeter")
+        r = cls(**params)
+        r._set_generative_state(gen, source_names, target_names)
+        r.unlabeled_index_x_ = np.asarray([] if unlabeled_index_x is None else unlabeled_index_x, dtype=np.intp)
+        r.unlabeled_index_y_ = np.asarray([] if unlabeled_index_y is None else unlabeled_index_y, dtype=np.intp)
+        s = r._settings()
+        r.settings_ = {k: v for k, v in s.items() if k != "random_state"}
+        r.settings_["latent_dim"] = r.latent_dim_
+        return r
+
     def _set_generative_state(self, gen, source_names, target_names):
         dx = gen.n_features_in_
         st = gen.standardizer_

@@ -1,0 +1,374 @@
+"""The generative model family (``Retargeter()``'s default), one node per step.
+
+Training:  StandardizeTargets -> FitPosePrior -> MarkerPCA -> FitLinearMap (leave-one-out (σ², τ), then the map;
+           assembles the fitted Retargeter, as ``Retargeter().fit`` on the same TrainingData)
+Mapping:   GenerativeSourceMap (bounded MAP per frame / whole shot, cleaned markers) -> GenerativeTargetMap
+           (parameters, Laplace variance and std); GenerativeCompletePose (posing completion).
+Each node calls the step functions of ``usdretarget.model.generative`` / ``generative_steps``; markers in meters.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from usdretarget.errors import InputError
+from usdretarget.graph import Node, Port
+from usdretarget_nodes.mapping import FrameLatents, SourceMap, _model_columns
+
+log = logging.getLogger("usdretarget.nodes.generative")
+
+
+def _gen_default(name):
+    from usdretarget.model.retargeter import _GEN_DEFAULTS
+
+    return _GEN_DEFAULTS[name]
+
+
+@dataclass
+class StandardizedTargets:
+    """Target space of the generative family: standardizer (TargetStandardizer), Yn_l (l, d) labelled and Yn_all
+    (l + n, d) all poses, standardised active channels; index_y: rows of TrainingData.Y_u used."""
+
+    standardizer: object
+    Yn_l: np.ndarray
+    Yn_all: np.ndarray
+    index_y: np.ndarray
+
+
+@dataclass
+class PoseModel:
+    """The Gaussian pose prior (PosePrior) and the seen range lower/upper (d,) of each standardised channel."""
+
+    prior: object
+    lower: np.ndarray
+    upper: np.ndarray
+    shrinkage: float
+    weight: float
+    margin: float | None
+
+
+@dataclass
+class MarkerSpace:
+    """PCA of all mocap frames (MarkerPCA), the marker variances (dx,), the labelled frames X_l (l, dx) and the
+    rows of TrainingData.X_u used."""
+
+    pca: object
+    marker_var: np.ndarray
+    X_l: np.ndarray
+    index_x: np.ndarray
+
+
+@dataclass
+class GenerativeLatents(FrameLatents):
+    """FrameLatents of the generative family (Z = standardised poses) plus the marker weights (T, dx) of the
+    solve (1 observed, 0 unused, in between a hidden marker's pseudo-observation)."""
+
+    weights: np.ndarray | None = None
+
+
+def _kept_rows(n, index, where):
+    from usdretarget.model.retargeter import _drop_rows
+
+    try:
+        return _drop_rows(np.zeros((n, 0)), index, where)[1]
+    except ValueError as exc:
+        raise InputError(f"{where}: {exc}") from None
+
+
+class StandardizeTargets(Node):
+    type_name = "StandardizeTargets"
+    version = 1
+    doc = ("Standardise each target channel over the labelled and unlabelled poses (constant channels set aside); "
+           "the standardised pose is the generative family's latent.")
+    inputs = (Port("training", "TrainingData", required=True),)
+    outputs = (Port("targets", "StandardizedTargets"),)
+
+    def compute(self, ctx, training):
+        from usdretarget.model.generative import standardize_targets
+
+        t = training
+        iy = _kept_rows(t.Y_u.shape[0], t.labeled_index_y, f"{self.prim_path}: labeled_index_y")
+        Y_all = np.vstack([t.Y_l, t.Y_u[iy]])
+        try:
+            std = standardize_targets(Y_all)
+        except ValueError as exc:
+            raise InputError(f"{self.prim_path}: {exc}") from None
+        return {"targets": StandardizedTargets(std, std.transform(t.Y_l), std.transform(Y_all), iy)}
+
+
+class FitPosePrior(Node):
+    type_name = "FitPosePrior"
+    version = 1
+    doc = "Gaussian prior over the standardised poses (covariance shrunk towards I) and each channel's seen range."
+    inputs = (
+        Port("targets", "StandardizedTargets", required=True),
+        Port("shrinkage", "double", _gen_default("prior_shrinkage"), doc="shrinkage of the covariance towards I"),
+        Port("priorWeight", "double", _gen_default("prior_weight"), doc="multiplier of the prior precision"),
+        Port("rangeMargin", "double", -1.0 if _gen_default("range_margin") is None else _gen_default("range_margin"),
+             doc="widening of each seen range, fraction of its width (negative: unbounded)"),
+    )
+    outputs = (Port("poseModel", "PoseModel"),)
+
+    def compute(self, ctx, targets, shrinkage, priorWeight, rangeMargin):
+        from usdretarget.model.generative import fit_pose_prior, seen_bounds
+
+        Yn = targets.Yn_all
+        try:
+            prior = fit_pose_prior(Yn, shrinkage=float(shrinkage), weight=float(priorWeight))
+        except ValueError as exc:
+            raise InputError(f"{self.prim_path}: {exc}") from None
+        if rangeMargin < 0:
+            margin, lo, hi = None, np.full(Yn.shape[1], -np.inf), np.full(Yn.shape[1], np.inf)
+        else:
+            margin = float(rangeMargin)
+            lo, hi = seen_bounds(Yn, margin=margin)
+        return {"poseModel": PoseModel(prior, lo, hi, float(shrinkage), float(priorWeight), margin)}
+
+
+class MarkerPCA(Node):
+    type_name = "MarkerPCA"
+    version = 1
+    doc = "Principal axes of all mocap frames (labelled + unlabelled): the shape of the linear map's prior."
+    inputs = (Port("training", "TrainingData", required=True),)
+    outputs = (Port("markerSpace", "MarkerSpace"),)
+
+    def compute(self, ctx, training):
+        from usdretarget.model.generative import marker_pca
+
+        t = training
+        ix = _kept_rows(t.X_u.shape[0], t.labeled_index_x, f"{self.prim_path}: labeled_index_x")
+        X_all = np.vstack([t.X_l, t.X_u[ix]])
+        try:
+            pca = marker_pca(X_all)
+        except ValueError as exc:
+            raise InputError(f"{self.prim_path}: {exc}") from None
+        return {"markerSpace": MarkerSpace(pca, X_all.var(axis=0), t.X_l, ix)}
+
+
+class FitLinearMap(Node):
+    type_name = "FitLinearMap"
+    version = 1
+    doc = ("Markers as a linear function of the standardised pose: (σ², τ) by leave-one-out over the labelled "
+           "pairs (each scored by the bounded MAP solve), then the posterior-mean map; outputs the fitted model.")
+    inputs = (
+        Port("training", "TrainingData", required=True),
+        Port("targets", "StandardizedTargets", required=True),
+        Port("poseModel", "PoseModel", required=True),
+        Port("markerSpace", "MarkerSpace", required=True),
+        Port("channelWeighting", "token", _gen_default("channel_weighting"), choices=("range", "none"),
+             doc="'range': weight channels by their unit-free relevance; 'none': all alike"),
+        Port("noise", "double", -1.0, doc="σ² in meters² (negative: leave-one-out, with tau)"),
+        Port("tau", "double", -1.0, doc="prior scale of the map (negative: leave-one-out, with noise)"),
+        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory"),
+    )
+    outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter (generative family)"),)
+
+    def compute(self, ctx, training, targets, poseModel, markerSpace, channelWeighting, noise, tau, modelPath):
+        from usdretarget.model.generative import channel_relevance, fit_linear_map, loo_select
+        from usdretarget.model.generative_steps import assemble_generative
+        from usdretarget.model.retargeter import Retargeter
+
+        if (noise < 0) != (tau < 0):
+            raise InputError(f"{self.prim_path}: noise and tau must be given together (or both negative)")
+        pm, ms, tg = poseModel, markerSpace, targets
+        if channelWeighting == "range":
+            rel = channel_relevance(tg.Yn_all)
+            F, cw = np.diag(rel), rel**2 / np.mean(rel**2)
+        else:
+            rel, F, cw = np.ones(tg.Yn_all.shape[1]), None, None
+        hyper = {"prior_shrinkage": pm.shrinkage, "prior_weight": pm.weight, "range_margin": pm.margin,
+                 "channel_weighting": str(channelWeighting)}
+        try:
+            if noise < 0:
+                nz, ta, scores = loo_select(ms.X_l, tg.Yn_l, ms.pca, pm.prior, pm.lower, pm.upper,
+                                            channel_weights=cw, features=F)
+            else:
+                nz, ta, scores = float(noise), float(tau), None
+                hyper.update(noise=nz, tau=ta)
+            lmap = fit_linear_map(ms.X_l, tg.Yn_l, ms.pca, noise=nz, tau=ta, features=F)
+        except ValueError as exc:
+            raise InputError(f"{self.prim_path}: {exc}") from None
+        gen = assemble_generative(standardizer=tg.standardizer, prior=pm.prior, lower=pm.lower, upper=pm.upper,
+                                  pca=ms.pca, marker_var=ms.marker_var, relevance=rel, linear_map=lmap,
+                                  loo_scores=scores, **hyper)
+        params = {"pose_prior_shrinkage": pm.shrinkage, "pose_prior_weight": pm.weight, "range_margin": pm.margin,
+                  "channel_weighting": str(channelWeighting)}
+        if noise >= 0:
+            params.update(noise=nz, tau=ta)
+        r = Retargeter.from_generative(gen, source_names=training.source_names, target_names=training.target_names,
+                                       unlabeled_index_x=ms.index_x, unlabeled_index_y=tg.index_y, **params)
+        ctx.report("training", f"{tg.Yn_l.shape[0]} labels + {ms.index_x.size} / {tg.index_y.size} unlabelled, "
+                   f"generative: noise {nz:.3g} m², tau {ta:.3g}")
+        if modelPath:
+            from usdretarget.usd.model_io import save_retargeter
+
+            save_retargeter(modelPath, r, input_hash=self.key, meters_per_unit=1.0)
+            ctx.report("files", [modelPath])
+        return {"model": r}
+
+
+def _check_generative(model, where):
+    from usdretarget.model.generative import GenerativeRetargeter
+
+    if not isinstance(getattr(model, "model_", None), GenerativeRetargeter):
+        raise InputError(f"{where}.inputs:model: not a generative-family model (use SourceMap/TargetMap for the "
+                         "shared GPLVM)")
+
+
+class GenerativeSourceMap(Node):
+    type_name = "GenerativeSourceMap"
+    version = 1
+    doc = ("Bounded MAP pose of every frame ('online': per frame, hidden markers as their last seen value; "
+           "'independent': frames alone; 'offline': whole shot with a temporal term) and the cleaned markers "
+           "(the model's markers: observed ones denoised, occlusions filled) written beside the capture.")
+    writes_output = True
+    inputs = (
+        Port("model", "RetargetModel", required=True),
+        Port("markers", "MarkerSet", required=True, doc="the (stabilised) markers of the shot"),
+        Port("transforms", "HeadTransforms", doc="head transforms to put the cleaned markers back in capture space"),
+        Port("mode", "token", "online", choices=("online", "offline", "independent"),
+             doc="'online' (causal), 'offline' (whole shot, smoothed) or 'independent'"),
+        Port("temporalSigma", "double", -1.0, doc="offline smoothness, standardised target units per second "
+                                                  "(negative: the model's temporal_sigma)"),
+        Port("writeCleaned", "bool", True, doc="write the cleaned markers"),
+        Port("cleanedPath", "token", "", doc="prim of the cleaned markers (default <markers>Cleaned)"),
+    )
+    outputs = (
+        Port("latents", "GenerativeLatents"),
+        Port("cleaned", "MarkerSet", doc="cleaned markers, head-fixed, meters, all valid"),
+    )
+
+    def compute(self, ctx, model, markers, transforms, mode, temporalSigma, writeCleaned, cleanedPath):
+        from dataclasses import replace
+
+        from usdretarget.model.generative_steps import generative_map_source
+        from usdretarget_nodes.types import coordinate_names
+
+        _check_generative(model, self.prim_path)
+        X, O = _model_columns(model, markers, self.prim_path)
+        sigma = float(model.temporal_sigma) if temporalSigma < 0 else float(temporalSigma)
+        with ctx.bar(markers.n_frames, "mapping") as bar:
+            try:
+                if not O.any():
+                    raise ValueError("nothing is observed in the shot")
+                res = generative_map_source(model.model_, X, O, times_s=markers.seconds, mode=str(mode),
+                                            temporal_sigma=sigma)
+            except ValueError as exc:
+                raise InputError(f"{self.prim_path}: {exc}") from None
+            bar.update(markers.n_frames)
+        names = model.normalizer_x_.names
+        cleaned = None  # only when the model's columns are whole markers (x, y, z in order)
+        if names is None:
+            cleaned = replace(markers, points=res.X.reshape(markers.n_frames, -1, 3), valid=np.ones_like(markers.valid))
+        else:
+            model_markers = tuple(dict.fromkeys(n.rsplit(".", 1)[0] for n in names))
+            if coordinate_names(model_markers) == tuple(names):
+                sub = markers.select(list(model_markers))
+                cleaned = replace(sub, points=res.X.reshape(markers.n_frames, -1, 3), valid=np.ones_like(sub.valid))
+        lat = GenerativeLatents(res.Z, markers.times.copy(), markers.seconds.copy(), res.weights)
+        return {"latents": lat, "cleaned": cleaned}
+
+    write = SourceMap.write
+
+
+class GenerativeTargetMap(Node):
+    type_name = "GenerativeTargetMap"
+    version = 1
+    doc = ("Character parameters from the standardised poses, with the Laplace posterior variance of the MAP "
+           "(mean over channels, standardised) and the std of each parameter (parameter units).")
+    inputs = (Port("model", "RetargetModel", required=True), Port("latents", "GenerativeLatents", required=True))
+    outputs = (
+        Port("animation", "ParameterTrack", doc="values (T, P) in parameter units at the shot's time codes"),
+        Port("variance", "FrameVariance", doc="(T,) posterior variance, standardised units (mean over channels)"),
+        Port("stddev", "ParameterStd", doc="(T, P) posterior std, parameter units"),
+    )
+
+    def compute(self, ctx, model, latents):
+        from usdretarget.model.generative_steps import posterior_covariance
+        from usdretarget.usd.rigs import ParameterTrack
+
+        _check_generative(model, self.prim_path)
+        gen, ny = model.model_, model.normalizer_y_
+        Y = gen.standardizer_.inverse_transform(latents.Z)
+        cov = posterior_covariance(gen, latents.weights)
+        diag = np.diagonal(cov, axis1=1, axis2=2)
+        names = ny.names if ny.names is not None else tuple(f"p{k}" for k in range(Y.shape[1]))
+        return {"animation": ParameterTrack(names, Y, latents.times), "variance": diag.mean(axis=1),
+                "stddev": ny.inverse_transform_std(np.sqrt(diag))}
+
+
+class GenerativeCompletePose(Node):
+    type_name = "GenerativeCompletePose"
+    version = 1
+    doc = "Posing completion: the pose prior conditioned on the parameters the animator fixed, inside the seen range."
+    inputs = (
+        Port("model", "RetargetModel", required=True),
+        Port("knownNames", "token[]", (), doc="parameters the animator fixed"),
+        Port("knownValues", "double[]", (), doc="their values (parameter units), same order"),
+    )
+    outputs = (Port("pose", "ParameterTrack", doc="one row: every parameter (known ones kept exactly)"),)
+
+    def compute(self, ctx, model, knownNames, knownValues):
+        from usdretarget.model.generative_steps import complete_pose_generative
+        from usdretarget.usd.rigs import ParameterTrack
+
+        _check_generative(model, self.prim_path)
+        gen, ny = model.model_, model.normalizer_y_
+        names = tuple(ny.names or ())
+        values_in = np.asarray(knownValues, dtype=np.float64).reshape(-1)
+        if len(knownNames) != values_in.size:
+            raise InputError(f"{self.prim_path}: {len(knownNames)} knownNames but {values_in.size} knownValues")
+        unknown = [n for n in knownNames if n not in names]
+        if unknown:
+            raise InputError(f"{self.prim_path}.inputs:knownNames: the model has no parameters {unknown}")
+        known = np.zeros(ny.n_features, dtype=bool)
+        values = ny.mean.copy()
+        for n, v in zip(knownNames, values_in):
+            known[names.index(n)] = True
+            values[names.index(n)] = v
+        st = gen.standardizer_
+        yn = complete_pose_generative(gen, st.transform(values[None])[0], known[st.active])
+        y = st.inverse_transform(yn[None])[0]
+        y[known] = values[known]
+        t = ctx.stage.GetStartTimeCode() if ctx.stage is not None else 0.0
+        return {"pose": ParameterTrack(names, y[None], [t])}
+
+
+NODE_TYPES = (StandardizeTargets, FitPosePrior, MarkerPCA, FitLinearMap, GenerativeSourceMap, GenerativeTargetMap,
+              GenerativeCompletePose)
+
+
+def author_generative_graph(stage, path: str = "/GenerativeGraph", *, markers: str, correspondences: str,
+                            character: str, extra_parameters=(), model_path: str = "", mode: str = "online"):
+    """Define ``path`` as a RetargetGraph running the generative family (``Retargeter()``'s default) from markers
+    to the character's animation, one node per step; returns the graph prim."""
+    from usdretarget.graph.usd_graph import author_graph, author_node
+    import usdretarget_nodes as N
+
+    graph = author_graph(stage, path)
+    p = f"{path}/"
+    author_node(stage, p + "ReadMarkers", N.ReadMarkers, rels={"markers": markers})
+    author_node(stage, p + "Stabilize", N.StabilizeHead, connect={"markers": "ReadMarkers.markers"})
+    author_node(stage, p + "Character", N.ReadCharacterParameters, rels={"animation": character},
+                values={"extraParameters": list(extra_parameters)})
+    author_node(stage, p + "Correspondences", N.ReadCorrespondences, rels={"correspondences": correspondences},
+                connect={"markers": "Stabilize.markers", "character": "Character.character"})
+    author_node(stage, p + "Standardize", StandardizeTargets, connect={"training": "Correspondences.training"})
+    author_node(stage, p + "PosePrior", FitPosePrior, connect={"targets": "Standardize.targets"})
+    author_node(stage, p + "MarkerPCA", MarkerPCA, connect={"training": "Correspondences.training"})
+    author_node(stage, p + "Train", FitLinearMap,
+                connect={"training": "Correspondences.training", "targets": "Standardize.targets",
+                         "poseModel": "PosePrior.poseModel", "markerSpace": "MarkerPCA.markerSpace"},
+                values={"modelPath": model_path})
+    author_node(stage, p + "SourceMap", GenerativeSourceMap,
+                connect={"model": "Train.model", "markers": "Stabilize.markers", "transforms": "Stabilize.transforms"},
+                values={"mode": mode})
+    author_node(stage, p + "TargetMap", GenerativeTargetMap,
+                connect={"model": "Train.model", "latents": "SourceMap.latents"})
+    author_node(stage, p + "WriteAnimation", N.WriteAnimation,
+                connect={"animation": "TargetMap.animation", "character": "Character.character",
+                         "variance": "TargetMap.variance", "stddev": "TargetMap.stddev"})
+    return graph
