@@ -4,9 +4,12 @@
 One node per step, each a thin adapter over ``usdretarget.model`` / ``usdretarget.usd``:
 ReadMarkers -> StabilizeHead -> ReadCharacterParameters -> ReadCorrespondences -> Normalize -> BuildLLEPrior ->
 AlignInit -> TrainSGPLVM -> SourceMap -> TargetMap -> WriteAnimation (and CompletePose; LoadModel in place of
-the training nodes to map a shot with a model trained elsewhere).
+the training nodes to map a shot with a model trained elsewhere).  The generative family (``Retargeter()``'s
+default) has its own nodes in :mod:`usdretarget_nodes.generative` (StandardizeTargets -> FitPosePrior -> MarkerPCA ->
+FitLinearMap -> GenerativeSourceMap -> GenerativeTargetMap; ``author_generative_graph``).
 """
 
+from usdretarget_nodes import generative
 from usdretarget_nodes.learn import AlignInit, BuildLLEPrior, LoadModel, Normalize, TrainSGPLVM
 from usdretarget_nodes.mapping import CompletePose, SourceMap, TargetMap, WriteAnimation
 from usdretarget_nodes.scene import ReadCharacterParameters, ReadCorrespondences, ReadMarkers, StabilizeHead
@@ -14,6 +17,6 @@ from usdretarget_nodes.scene import ReadCharacterParameters, ReadCorrespondences
 NODE_TYPES = (
     ReadMarkers, StabilizeHead, ReadCharacterParameters, ReadCorrespondences, Normalize, BuildLLEPrior, AlignInit,
     TrainSGPLVM, LoadModel, SourceMap, TargetMap, CompletePose, WriteAnimation,
-)
+) + tuple(generative.NODE_TYPES)
 
 __all__ = [cls.__name__ for cls in NODE_TYPES] + ["NODE_TYPES"]

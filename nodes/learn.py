@@ -216,7 +216,7 @@ def assemble_retargeter(nx, ny, selection, prior, Z0, model, *, latent_dim, n_ne
         active = nz.scale[nz.active]
         return bool(active.size and not np.allclose(active, active[0]))
 
-    r = Retargeter(latent_dim=latent_dim, n_neighbors=n_neighbors, per_column_x=per_column(nx),
+    r = Retargeter(config="sgplvm", latent_dim=latent_dim, n_neighbors=n_neighbors, per_column_x=per_column(nx),
                    per_column_y=per_column(ny), n_unlabeled=n_unlabeled, max_iter=max_iter, theta3_max=theta3_max,
                    random_state=random_state, prior_weight=prior_weight)
     state = {
@@ -226,6 +226,7 @@ def assemble_retargeter(nx, ny, selection, prior, Z0, model, *, latent_dim, n_ne
     }
     for k, v in state.items():
         setattr(r, k, v)
+    r.family_ = "sgplvm"
     r.cv_results_ = None
     r.latent_dim_ = int(latent_dim)
     r.n_neighbors_ = int(n_neighbors)

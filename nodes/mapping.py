@@ -32,6 +32,13 @@ def _stage_mpu(stage) -> float:
     return float(UsdGeom.GetStageMetersPerUnit(stage))
 
 
+def _check_family(model, where: str) -> None:
+    family = getattr(model, "family_", "sgplvm")
+    if family != "sgplvm":
+        raise InputError(f"{where}: the model is of the {family!r} family; map it with the Generative* nodes "
+                         "(usdretarget_nodes.generative), these nodes map the shared GPLVM")
+
+
 def _model_columns(model, markers, where: str):
     """(X (T, dx), observed (T, dx)) of ``markers`` in the model's source column order (matched by name)."""
     from usdretarget.usd.model_io import match_names
@@ -75,6 +82,7 @@ class SourceMap(Node):
         from usdretarget.model.retargeter import DEFAULT_SIGMA_T_N
         from usdretarget.model.source_map import map_source
 
+        _check_family(model, self.prim_path)
         nx = model.normalizer_x_
         X, O = _model_columns(model, markers, self.prim_path)
         Xn = nx.transform(np.where(O, X, nx.mean))
@@ -134,6 +142,7 @@ class TargetMap(Node):
         from usdretarget.model.target_map import map_target
         from usdretarget.usd.rigs import ParameterTrack
 
+        _check_family(model, self.prim_path)
         ny = model.normalizer_y_
         Yn, var = map_target(model.model_, latents.Z, return_var=True)
         Y = ny.inverse_transform(Yn)
@@ -159,6 +168,7 @@ class CompletePose(Node):
         from usdretarget.model.posing import complete_pose
         from usdretarget.usd.rigs import ParameterTrack
 
+        _check_family(model, self.prim_path)
         ny = model.normalizer_y_
         names = tuple(ny.names or ())
         values_in = np.asarray(knownValues, dtype=np.float64).reshape(-1)

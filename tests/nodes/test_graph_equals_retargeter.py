@@ -11,7 +11,7 @@ def reference(evaluated):
     _shot, _stage, _g, res, _ctx = evaluated
     t = res.value("/Graph/Correspondences", "training")
     markers = res.value("/Graph/Stabilize", "markers")
-    r = Retargeter(latent_dim=8, n_neighbors=8, per_column_x=False, per_column_y=True, n_unlabeled=100,
+    r = Retargeter(config="sgplvm", latent_dim=8, n_neighbors=8, per_column_x=False, per_column_y=True, n_unlabeled=100,
                    max_iter=250, theta3_max=1e4, prior_weight=1.0, random_state=0)
     r.fit(t.X_l, t.Y_l, t.X_u, t.Y_u, source_names=t.source_names, target_names=t.target_names,
           labeled_index_x=t.labeled_index_x)
@@ -111,7 +111,7 @@ def test_prior_weight_auto_equals_retargeter(evaluated):
                    targets=["/Graph/TargetMap"])
     t = res.value("/Graph/Correspondences", "training")
     markers = res.value("/Graph/Stabilize", "markers")
-    r = Retargeter(per_column_y=True, prior_weight="auto", max_iter=250, random_state=0).fit(
+    r = Retargeter(config="sgplvm", per_column_y=True, prior_weight="auto", max_iter=250, random_state=0).fit(
         t.X_l, t.Y_l, t.X_u, t.Y_u, source_names=t.source_names, target_names=t.target_names,
         labeled_index_x=t.labeled_index_x)
     X, O = markers.flatten()
