@@ -7,24 +7,11 @@ import pytest
 from usdretarget import Retargeter
 
 
-def _registry():
-    from usdretarget.graph import default_registry
-    from usdretarget.graph.registry import NodeRegistry
-    from usdretarget_nodes import generative
-
-    reg = NodeRegistry()
-    for cls in default_registry().types():
-        reg.register(cls, default_registry().sources.get(cls.type_name, ""))
-    for cls in generative.NODE_TYPES:
-        reg.register(cls, "builtin")
-    return reg
-
-
 @pytest.fixture(scope="module")
 def gen_graph(tmp_path_factory, sample_copier):
     from pxr import Usd
 
-    from usdretarget.graph import EvalContext, evaluate, validate_graph
+    from usdretarget.graph import EvalContext, default_registry, evaluate, validate_graph
     from usdretarget.graph.usd_graph import read_graph
     from usdretarget_nodes.generative import author_generative_graph
 
@@ -33,7 +20,7 @@ def gen_graph(tmp_path_factory, sample_copier):
     stage.SetEditTarget(stage.GetSessionLayer())
     author_generative_graph(stage, "/GenerativeGraph", markers="/Actor/Markers", correspondences="/Correspondences",
                             character="/Character/Anim", extra_parameters=["jawRotate"])
-    g = validate_graph(read_graph(stage, "/GenerativeGraph"), _registry())
+    g = validate_graph(read_graph(stage, "/GenerativeGraph"), default_registry())
     res = evaluate(g, EvalContext(stage=stage))
     t = res.value("/GenerativeGraph/Correspondences", "training")
     markers = res.value("/GenerativeGraph/Stabilize", "markers")
@@ -41,6 +28,15 @@ def gen_graph(tmp_path_factory, sample_copier):
                          labeled_index_x=t.labeled_index_x, labeled_index_y=t.labeled_index_y)
     X, O = markers.flatten()
     return res, r, X, O, markers
+
+
+def test_generative_nodes_are_builtins():
+    from usdretarget.graph import default_registry
+    from usdretarget_nodes import generative
+
+    reg = default_registry()
+    for cls in generative.NODE_TYPES:
+        assert reg.get(cls.type_name) is cls and cls.doc and cls.version >= 1
 
 
 def test_model_equals_default_retargeter_fit(gen_graph):

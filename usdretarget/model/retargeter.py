@@ -328,7 +328,6 @@ class Retargeter:
                 log.debug("callback is a training hook of the shared GPLVM: the generative family does not call it")
             return self._fit_generative(s, X_l, Y_l, X_u, Y_u, source_names, target_names,
                                         labeled_index_x, labeled_index_y)
-        self.family_ = "sgplvm"
         seeds = child_seeds(self.random_state, 4)
         latent_dim, n_neighbors = s["latent_dim"], s["n_neighbors"]
         self.cv_results_ = None
@@ -386,7 +385,6 @@ class Retargeter:
     def _set_generative_state(self, gen, source_names, target_names):
         dx = gen.n_features_in_
         st = gen.standardizer_
-        self.family_ = "generative"
         self.model_ = gen
         self.normalizer_x_ = Normalizer(mean=np.zeros(dx), scale=np.ones(dx), constant=np.zeros(dx, dtype=bool),
                                         names=source_names)
@@ -468,6 +466,23 @@ class Retargeter:
     def _check_fitted(self):
         if not hasattr(self, "model_"):
             raise ValueError(f"this {type(self).__name__} is not fitted yet: call fit() or load() first")
+
+    @property
+    def family_(self) -> str:
+        """"generative" or "sgplvm": the family of the fitted model (decided by ``model_``, so a Retargeter
+        assembled from step results or loaded from a file always knows it)."""
+        if not hasattr(self, "model_"):
+            raise AttributeError("family_: this Retargeter is not fitted yet")
+        return "generative" if isinstance(self.model_, GenerativeRetargeter) else "sgplvm"
+
+    @family_.setter
+    def family_(self, value) -> None:
+        """Accepted for code that assembles a fitted Retargeter attribute by attribute; it must agree with
+        ``model_`` when that is set (the family is always derived from it)."""
+        if value not in ("generative", "sgplvm"):
+            raise ValueError(f"family_ must be 'generative' or 'sgplvm', got {value!r}")
+        if hasattr(self, "model_") and value != self.family_:
+            raise ValueError(f"family_={value!r} contradicts the fitted model ({type(self.model_).__name__})")
 
     @property
     def _generative(self) -> bool:
@@ -670,7 +685,6 @@ class Retargeter:
         r.settings_ = json.loads(str(np.asarray(d["settings_json"])))
         if family == "generative":
             return r._from_arrays_generative(d)
-        r.family_ = "sgplvm"
         r.latent_dim_ = int(np.asarray(d["latent_dim"]))
         r.n_neighbors_ = int(np.asarray(d["n_neighbors"]))
         r.sigma_c_ = np.asarray(d["sigma_c"], dtype=np.float64)
