@@ -394,6 +394,50 @@ def print_tables(summ: dict, file=sys.stdout):
                   file=file)
 
 
+def markdown_tables(summ: dict) -> str:
+    """The labels / nonlinear tables as markdown (mean ± SE; semi-supervised cells add "×ratio wins/n" against the
+    best baseline) plus occlusion and unlabelled-count tables."""
+    out = []
+    for exp, metrics in (("labels", ("rms", "rms_noeye")), ("nonlinear", ("rel", "rel_noeye"))):
+        for take, by_metric in summ.get(exp, {}).items():
+            for metric in metrics:
+                by_l = by_metric.get(metric, {})
+                methods = sorted({m for row in by_l.values() for m in row}, key=_order)
+                out.append(f"\n**{exp} · {take} · {metric}**\n")
+                out.append("| l | " + " | ".join(methods) + " |")
+                out.append("|---" * (len(methods) + 1) + "|")
+                for l in sorted(by_l, key=int):
+                    cells = []
+                    for m in methods:
+                        c = by_l[l].get(m)
+                        if c is None:
+                            cells.append("")
+                            continue
+                        txt = f"{c['mean']:.4f} ± {c['se']:.4f}"
+                        vb = c.get("vs_best_baseline")
+                        if vb:
+                            txt += f" (×{vb['ratio']:.2f} {vb['wins']}/{vb['n']}, p={vb.get('p', float('nan')):.1g})"
+                        cells.append(txt)
+                    out.append(f"| {l} | " + " | ".join(cells) + " |")
+    for take, by_m in summ.get("occlusion", {}).items():
+        out.append(f"\n**occlusion · {take}** (RMS on the occluded frames)\n")
+        out.append("| method | l | complete | occluded | ratio | ratio, no eyes |")
+        out.append("|---|---|---|---|---|---|")
+        for m in sorted(by_m, key=_order):
+            for l, c in sorted(by_m[m].items(), key=lambda x: int(x[0])):
+                out.append(f"| {m} | {l} | {c['complete']['mean']:.4f} | {c['occluded']['mean']:.4f} | "
+                           f"{c['ratio']:.3f} | {c['ratio_noeye']:.3f} |")
+    for take, by_m in summ.get("unlabeled", {}).items():
+        out.append(f"\n**unlabelled points per space · {take} · l = 20** (RMS)\n")
+        counts = sorted({int(c) for v in by_m.values() for c in v})
+        out.append("| method | " + " | ".join(str(c) for c in counts) + " |")
+        out.append("|---" * (len(counts) + 1) + "|")
+        for m in sorted(by_m, key=_order):
+            out.append(f"| {m} | " + " | ".join(f"{by_m[m][str(c)]['mean']:.4f} ± {by_m[m][str(c)]['se']:.4f}"
+                                             if str(c) in by_m[m] else "" for c in counts) + " |")
+    return "\n".join(out) + "\n"
+
+
 def _order(m: str) -> int:
     base = m.split("(")[0]
     return ALL_METHODS.index(base) if base in ALL_METHODS else len(ALL_METHODS)
@@ -489,6 +533,8 @@ def main(argv=None) -> int:
         print_tables(summ)
         print("\nseconds per fit / predict:", {m: (round(v["fit_s"], 2), round(v["predict_s"], 2))
                                                for m, v in timing.items()})
+        Path(args.out).with_suffix(".md").write_text(markdown_tables(summ))
+        print("markdown:", Path(args.out).with_suffix(".md"))
         if not args.no_plots:
             for p in plot(summ, Path(args.out).parent, Path(args.out).stem):
                 print("PNG:", p)
@@ -512,6 +558,7 @@ def main(argv=None) -> int:
     print("\nseconds per fit / predict:", {m: (round(v["fit_s"], 2), round(v["predict_s"], 2))
                                            for m, v in timing.items()})
     print(f"total {time.perf_counter() - t0:.0f} s; JSON: {args.out}")
+    Path(args.out).with_suffix(".md").write_text(markdown_tables(summ))
     if not args.no_plots:
         out = Path(args.out)
         for p in plot(summ, out.parent, out.stem):
