@@ -9,15 +9,7 @@ __version__ = "0.1.0"
 __all__ = ["Retargeter", "__version__"]
 
 
-def _register_schemas() -> None:
-    try:
-        from usdretarget.usd.schemas import register_schemas
-    except ModuleNotFoundError as exc:  # pragma: no cover - only while the usd layer is being built
-        if exc.name and exc.name.startswith("usdretarget"):
-            return
-        raise
-    register_schemas()
-
+from usdretarget.usd.schemas import register_schemas as _register_schemas  # noqa: E402
 
 _register_schemas()
 
