@@ -67,7 +67,7 @@ def reconstruct_markers(gen: GenerativeRetargeter, Z: np.ndarray) -> np.ndarray:
 
 
 def generative_map_source(gen: GenerativeRetargeter, X: np.ndarray, observed: np.ndarray, *, times_s: np.ndarray,
-                          mode: str = "online", temporal_sigma: float = 10.0) -> GenerativeSourceMap:
+                          mode: str = "online", temporal_sigma: float = 30.0) -> GenerativeSourceMap:
     """Bounded MAP poses of a shot.  X (T, dx) scene units (values where ~observed are never read), observed
     (T, dx) bool, times_s (T,) strictly increasing seconds, mode in GENERATIVE_MODES (see the module doc),
     temporal_sigma σ_t (standardised target units per second, "offline" only; inf = no temporal term)."""

@@ -45,7 +45,10 @@ FORMAT_VERSION = 2  # 2 adds "family" ("sgplvm" | "generative"); 1 (no family: t
 DEFAULT_CONFIG = "generative"
 #: Named configurations: the generative family, the shared GPLVM with our defaults, the paper-exact GPLVM.
 CONFIGS = ("generative", "sgplvm", "paper")
-DEFAULT_TEMPORAL_SIGMA = 10.0  # [C] generative mode="offline": standardised target units per second (not tuned)
+#: [C] generative mode="offline": σ_t in standardised target units per second.  Measured on the tuning take
+#: `facial` (l = 20, 3 draws, mean RMS; online 0.1111): σ_t = 3 → 0.1138, 10 → 0.1119, 30 → 0.1111, 100 → 0.1111.
+#: With these clean markers the smoothing is neutral at best and small σ_t over-smooths; 30 is the smallest neutral.
+DEFAULT_TEMPORAL_SIGMA = 30.0
 DEFAULT_SIGMA_T_N = 3.0  # [C] temporal smoothness when sigma_t=None: normalised units per second
 AUTO_LATENT_DIMS = (2, 3, 4, 6, 8, 10, 12, 16, 20)  # [C] candidates of latent_dim="auto" (capped at l − 2)
 AUTO_NEIGHBORS = (5, 8, 12)  # [C] candidates of n_neighbors="auto"
@@ -158,7 +161,7 @@ class Retargeter:
       noise_grid, tau_grid  leave-one-out candidates of σ² (relative to the largest mocap variance) and τ.
       noise, tau            fix σ² (scene units²) and τ instead of selecting them (both or neither).
       channel_weighting     "range" or "none" (see ``GenerativeRetargeter``).
-      temporal_sigma=10.0   mode="offline": σ_t, standardised target units per second (inf: no temporal term).
+      temporal_sigma=30.0   mode="offline": σ_t, standardised target units per second (inf: no temporal term).
     The generative family uses every unlabelled frame/pose given (n_unlabeled is a GPLVM setting); rows named by
     labeled_index_x/_y are left out of them.
 
