@@ -38,6 +38,9 @@ GRAPH_PATH = "/Graph"
 MARKERS_PATH = "/Actor/Markers"
 CHARACTER_ANIM = "/Character/Anim"
 MODEL_FILE = "shot_model.usdc"
+GENERATIVE_GRAPH_FILE = "generative_graph.usda"
+GENERATIVE_GRAPH_PATH = "/GenerativeGraph"
+GENERATIVE_MODEL_FILE = "shot_generative_model.usdc"
 
 
 def default_dir() -> Path:
@@ -269,6 +272,24 @@ def write_graph(folder: Path) -> None:
     stage.GetRootLayer().Save()
 
 
+def write_generative_graph(folder: Path) -> None:
+    """``generative_graph.usda``: the same shot through the generative family (``Retargeter()``'s default).
+
+    It is not sublayered into the shot; run it with ``usdretarget run shot.usda --graph generative_graph.usda``
+    (the file is composed over the shot, so its relationships resolve against the shot's prims)."""
+    from usdretarget_nodes.generative import author_generative_graph
+
+    stage = _new_layer(folder / GENERATIVE_GRAPH_FILE,
+                       "The generative-family retarget graph of the shot (Retargeter()'s default model): "
+                       "usdretarget run shot.usda --graph generative_graph.usda")
+    author_generative_graph(
+        stage, GENERATIVE_GRAPH_PATH, markers=MARKERS_PATH, correspondences="/Correspondences",
+        character=CHARACTER_ANIM, extra_parameters=(face.JAW_PARAMETER,), model_path=f"./{GENERATIVE_MODEL_FILE}",
+    )
+    stage.SetDefaultPrim(stage.GetPrimAtPath(GENERATIVE_GRAPH_PATH))
+    stage.GetRootLayer().Save()
+
+
 def write_shot(folder: Path) -> Path:
     stage = _new_layer(folder / f"{SHOT_NAME}.usda",
                        "Sample shot: retarget the actor's facial capture onto the character 'Mira'. "
@@ -290,6 +311,7 @@ def generate(folder: str | Path | None = None) -> Path:
     write_character(folder)
     write_correspondences(folder)
     write_graph(folder)
+    write_generative_graph(folder)
     return write_shot(folder)
 
 
