@@ -55,9 +55,10 @@ def test_generated_layer_matches_golden(ran):
         GOLDEN.write_text(text)
         pytest.skip(f"UPDATE_BASELINES set: wrote {GOLDEN}")
     assert GOLDEN.is_file(), f"{GOLDEN} missing: run with UPDATE_BASELINES=1 and commit it"
-    # tolerances: 0.05 in weights (0..1) and degrees (0..30) plus 1e-4 relative (0.016 cm on markers ~160 cm away
-    # from the origin): far below a change of behaviour, above the drift of solver-level rework in the model
-    diffs = diff_layers(generated, Sdf.Layer.FindOrOpen(str(GOLDEN)), rtol=1e-4, atol=5e-2,
+    # tolerances: 1e-3 in weights (0..1), degrees (0..30) and cm, plus 1e-6 relative: runs here reproduce the
+    # golden to 1e-9; the margin absorbs BLAS rounding on other CPUs, and any change of behaviour exceeds it
+    # (regenerate with UPDATE_BASELINES=1 after a deliberate change, and say so in the commit)
+    diffs = diff_layers(generated, Sdf.Layer.FindOrOpen(str(GOLDEN)), rtol=1e-6, atol=1e-3,
                         ignore_keys=("usdretarget:*",))
     assert not diffs, "\n".join(str(d) for d in diffs[:20])
 
