@@ -150,7 +150,7 @@ class Retargeter:
       per_column_x=False    one shared scale for the source (keeps the marker geometry) [P].
       per_column_y=False    one shared scale for the target [P]; True divides each parameter by its std.
       n_unlabeled=100       unlabelled points drawn per space [P] (all when fewer are given).
-      max_iter=250          training L-BFGS-B iterations.
+      max_iter=200          training L-BFGS-B iterations (MAX_ITER).
       theta3_max=1e4        bound of each GP's noise precision, normalised units [C].
       prior_weight=1.0      weight λ of the LLE prior in the training energy (1 = the paper; "auto" = dx + dy).
     Generative settings (``GENERATIVE_PARAMS``; defaults are ``GenerativeRetargeter``'s; changing one under the
