@@ -1,11 +1,17 @@
 """The mathematics of usdretarget: pure numpy/scipy, no ``pxr``, no files, no printing.
 
-Step functions (the node graph's ports), in pipeline order:
+Two model families, each a chain of step functions (the node graph's ports):
+
+- the paper's shared GPLVM (``Retargeter(config="sgplvm")`` / ``"paper"``):
     normalize → select_unlabeled → build_lle_prior → align_init → train        (training)
     map_source → map_target                                                    (retargeting)
     complete_pose                                                              (posing completion)
-and :class:`Retargeter`, which chains exactly those steps (plus baselines with the same fit/predict interface in
-:mod:`usdretarget.model.baselines`, imported on demand).
+- the generative family, ``Retargeter()``'s measured default (:mod:`usdretarget.model.generative`, run-time steps in
+  :mod:`usdretarget.model.generative_steps`): standardize_targets → fit_pose_prior → marker_pca → loo_select /
+  fit_linear_map, then per-frame bounded MAP (solve_frames / smooth_frames).
+
+:class:`Retargeter` chains exactly those steps; baselines with the same fit/predict interface are in
+:mod:`usdretarget.model.baselines` (scikit-learn, imported on demand).
 """
 
 from .align import align_init
