@@ -11,16 +11,15 @@ be used as data).
 
 from __future__ import annotations
 
-import gzip
 import logging
 import re
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from usdretarget.errors import InputError
+from usdretarget.io.textfile import read_text_file
 
 log = logging.getLogger("usdretarget.io.llf")
 
@@ -121,26 +120,6 @@ def timecode_seconds(timecode: str, *, fps: float = TIMECODE_FPS) -> float:
     return hours * 3600.0 + minutes * 60.0 + seconds + (frames + fraction) / fps
 
 
-def _read_text(path: Path) -> str:
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if raw[:2] == b"\x1f\x8b":
-        try:
-            raw = gzip.decompress(raw)
-        except (EOFError, OSError, zlib.error) as exc:
-            raise InputError(f"{path}: truncated or corrupt gzip data ({exc})") from None
-    if b"\x00" in raw[:4096]:
-        raise InputError(f"{path}: not a Live Link Face CSV (binary data)")
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: not a Live Link Face CSV (not UTF-8 text at byte {exc.start})") from None
-
-
 def _check_header(path: Path, header: list[str]) -> list[int]:
     """Column index of every expected column; missing, renamed, duplicate or extra columns -> InputError."""
     names = [h.strip() for h in header]
@@ -174,7 +153,7 @@ def read_live_link_face(path: str | Path) -> LiveLinkTake:
     timecode, or a timecode that does not increase.  A timecode that wraps past midnight is continued.
     """
     path = Path(path)
-    text = _read_text(path)
+    text = read_text_file(path, "a Live Link Face CSV")
     lines = text.splitlines()
     while lines and not lines[-1].strip():
         lines.pop()

@@ -18,13 +18,13 @@ column (median step).
 from __future__ import annotations
 
 import csv
-import gzip
 import re
 from pathlib import Path
 
 import numpy as np
 
 from usdretarget.errors import InputError
+from usdretarget.io.textfile import read_text_file
 from usdretarget.io.capture import MarkerCapture, check_names, meters_per_unit
 
 _COLUMN = re.compile(r"^(?P<name>.+?)[._: ](?P<axis>[xyzXYZ])$")
@@ -34,21 +34,7 @@ def read_marker_csv(path: str | Path, *, units: str, rate: float | None = None) 
     """Read a wide marker CSV (plain or gzipped) into a MarkerCapture; bad input -> InputError naming file/line."""
     path = Path(path)
     mpu = meters_per_unit(units, source=path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if raw[:2] == b"\x1f\x8b":
-        try:
-            raw = gzip.decompress(raw)
-        except (EOFError, OSError) as exc:
-            raise InputError(f"{path}: truncated or corrupt gzip data ({exc})") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a marker CSV (not text)") from None
+    text = read_text_file(path, "a marker CSV")
     rows = [r for r in csv.reader(text.splitlines())]
     numbered = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
     if not numbered:

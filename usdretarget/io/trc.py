@@ -15,13 +15,13 @@ invalid in that frame.  Frame numbers come from the ``Frame#`` column and must i
 
 from __future__ import annotations
 
-import gzip
 import logging
 from pathlib import Path
 
 import numpy as np
 
 from usdretarget.errors import InputError
+from usdretarget.io.textfile import read_text_file
 from usdretarget.io.capture import MarkerCapture, check_names, meters_per_unit
 
 log = logging.getLogger("usdretarget.io.trc")
@@ -39,21 +39,7 @@ def read_trc(path: str | Path) -> MarkerCapture:
     one, or fewer frames than the header's NumFrames (a truncated file).
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    if raw[:2] == b"\x1f\x8b":
-        try:
-            raw = gzip.decompress(raw)
-        except (EOFError, OSError) as exc:
-            raise InputError(f"{path}: truncated or corrupt gzip data ({exc})") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a TRC file (not text)") from None
+    text = read_text_file(path, "a TRC file")
     lines = text.splitlines()
     if not any(line.strip() for line in lines):
         raise InputError(f"{path}: empty file (expected a TRC header)")
