@@ -122,6 +122,8 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-gpr", action="store_true", help="skip the scikit-learn GPR comparison")
+    ap.add_argument("--generative-offline", action="store_true",
+                    help="also time the generative family's offline smoother (slow: one L-BFGS-B over the shot)")
     ap.add_argument("--auto", action="store_true", help="also time latent_dim='auto' (cross-validated) training")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "speed.json"))
     args = ap.parse_args(argv)
@@ -155,6 +157,21 @@ def main(argv=None) -> int:
                                     "rms": err}
         rows.append((f"map {T} frames, {mode}", t_map, 1e3 * t_map / T, mem, err))
     r.set_params(mode="online")
+
+    # the default family (generative, Retargeter()) on the same data: fit (leave-one-out dominates) and mapping
+    def fit_default():
+        return Retargeter(random_state=0).fit(data["X_l"], data["Y_l"], data["X_u"], data["Y_u"],
+                                              labeled_index_x=data["labeled_index"])
+
+    t_gen_fit, rg = timed(fit_default, args.repeat)
+    results["generative"] = {"fit_seconds": t_gen_fit, "mapping": {}}
+    rows.append(("default Retargeter() fit (generative family)", t_gen_fit, None, None, None))
+    for mode in ("online", "independent") + (("offline",) if args.generative_offline else ()):
+        rg.set_params(mode=mode)
+        t_map, Y = timed(lambda: rg.predict(data["X_test"], data["observed"]), 1 if mode == "offline" else args.repeat)
+        err = rms(Y, data["Y_test"])
+        results["generative"]["mapping"][mode] = {"seconds": t_map, "ms_per_frame": 1e3 * t_map / T, "rms": err}
+        rows.append((f"  generative map {T} frames, {mode}", t_map, 1e3 * t_map / T, None, err))
 
     if not args.no_gpr:
         from usdretarget.model.baselines import GPRBaseline
@@ -203,10 +220,10 @@ def main(argv=None) -> int:
         "online": results["mapping"]["online"]["ms_per_frame"] <= targets["online_ms_per_frame"],
     }
 
-    print(f"{'step':34s} {'seconds':>9s} {'ms/frame':>9s} {'peak MB':>8s} {'RMS':>8s}")
+    print(f"{'step':44s} {'seconds':>9s} {'ms/frame':>9s} {'peak MB':>8s} {'RMS':>8s}")
     for name, s, ms, mb, e in rows:
         fmt = lambda v, f: (format(v, f) if v is not None else "")  # noqa: E731
-        print(f"{name:34s} {s:9.3f} {fmt(ms, '9.3f'):>9s} {fmt(mb, '8.1f'):>8s} {fmt(e, '8.4f'):>8s}")
+        print(f"{name:44s} {s:9.3f} {fmt(ms, '9.3f'):>9s} {fmt(mb, '8.1f'):>8s} {fmt(e, '8.4f'):>8s}")
     if "sklearn_gpr" in results:
         sg = results["sklearn_gpr"]
         print(f"ratios: sklearn GPR fit / our fit = {sg['ratio_fit_to_ours']:.1f}x, "
