@@ -4,7 +4,8 @@
 One node per step, each a thin adapter over ``usdretarget.model`` / ``usdretarget.usd``:
 ReadMarkers -> StabilizeHead -> ReadCharacterParameters -> ReadCorrespondences -> Normalize -> BuildLLEPrior ->
 AlignInit -> TrainSGPLVM -> SourceMap -> TargetMap -> WriteAnimation (and CompletePose; LoadModel in place of
-the training nodes to map a shot with a model trained elsewhere).  The generative family (``Retargeter()``'s
+the training nodes to map a shot with a model trained elsewhere; ReadSourceParameters in place of ReadMarkers
+(and StabilizeHead) makes a SkelAnimation's curves the source space).  The generative family (``Retargeter()``'s
 default) has its own nodes in :mod:`usdretarget_nodes.generative` (StandardizeTargets -> FitPosePrior -> MarkerPCA ->
 FitLinearMap -> GenerativeSourceMap -> GenerativeTargetMap; ``author_generative_graph``).
 """
@@ -12,10 +13,11 @@ FitLinearMap -> GenerativeSourceMap -> GenerativeTargetMap; ``author_generative_
 from usdretarget_nodes import generative
 from usdretarget_nodes.learn import AlignInit, BuildLLEPrior, LoadModel, Normalize, TrainSGPLVM
 from usdretarget_nodes.mapping import CompletePose, SourceMap, TargetMap, WriteAnimation
-from usdretarget_nodes.scene import ReadCharacterParameters, ReadCorrespondences, ReadMarkers, StabilizeHead
+from usdretarget_nodes.scene import (ReadCharacterParameters, ReadCorrespondences, ReadMarkers, ReadSourceParameters,
+                                     StabilizeHead)
 
 NODE_TYPES = (
-    ReadMarkers, StabilizeHead, ReadCharacterParameters, ReadCorrespondences, Normalize, BuildLLEPrior, AlignInit,
+    ReadMarkers, ReadSourceParameters, StabilizeHead, ReadCharacterParameters, ReadCorrespondences, Normalize, BuildLLEPrior, AlignInit,
     TrainSGPLVM, LoadModel, SourceMap, TargetMap, CompletePose, WriteAnimation,
 ) + tuple(generative.NODE_TYPES)
 

@@ -1,4 +1,5 @@
-"""Training arrays from correspondences: labels and unlabelled ranges, against an upstream marker set."""
+"""Training arrays from correspondences: labels and unlabelled ranges, against an upstream source (a marker set or
+a ParameterSource read from a SkelAnimation)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import logging
 import numpy as np
 
 from usdretarget.errors import InputError
-from usdretarget_nodes.types import CharacterSpec, TrainingData, coordinate_names
+from usdretarget_nodes.types import CharacterSpec, ParameterSource, TrainingData, source_column_names
 
 log = logging.getLogger("usdretarget.nodes.gather")
 
@@ -20,7 +21,7 @@ def _rows_at(times: np.ndarray, wanted, where: str, what: str) -> np.ndarray:
     off = np.abs(times[idx] - np.asarray(wanted, dtype=float)) > 1e-6
     if off.any():
         k = int(np.argmax(off))
-        raise InputError(f"{where}: {what} time {np.asarray(wanted)[k]:g} is not a frame of the marker set "
+        raise InputError(f"{where}: {what} time {np.asarray(wanted)[k]:g} is not a frame of the source "
                          f"(nearest {times[idx[k]]:g})")
     return idx
 
@@ -32,13 +33,19 @@ def _subsample(rows: np.ndarray, count: int) -> np.ndarray:
 
 
 def gather_training(stage, correspondence_paths, markers, character: CharacterSpec, *, where: str) -> TrainingData:
-    """Labelled pairs and unlabelled candidates for one marker set (``markers``, e.g. stabilised) and character.
+    """Labelled pairs and unlabelled candidates for one source (``markers``: a MarkerSet, e.g. stabilised, or a
+    ParameterSource) and character.
 
-    Labels must refer to the marker set's prim (others are skipped with a warning) and have every marker valid
-    at their source time (InputError naming the label, time and markers otherwise). Unlabelled marker frames
-    with occluded markers are left out; ``sampleCount`` > 0 keeps that many evenly spaced frames of a range.
+    Labels must refer to the source's prim (others are skipped with a warning) and have every marker (column)
+    valid at their source time (InputError naming the label, time and markers otherwise). Unlabelled source
+    frames with occluded markers (lost tracking) are left out; an unlabelled range on a SkelAnimation is source
+    data when it is the source's prim, character animation otherwise; ``sampleCount`` > 0 keeps that many
+    evenly spaced frames of a range.
     """
     from usdretarget.usd.correspondences import read_correspondences
+    from usdretarget_nodes.types import check_source
+
+    check_source(markers, where)
 
     labels, unlabeled = [], []
     for path in correspondence_paths:
@@ -58,8 +65,9 @@ def gather_training(stage, correspondence_paths, markers, character: CharacterSp
     for lab, r in zip(mine, rows_l):
         if not markers.valid[r].all():
             hidden = [markers.names[k] for k in np.flatnonzero(~markers.valid[r])]
-            raise InputError(f"{lab.path}: labelled frame {markers.times[r]:g} of {markers.prim_path} has occluded "
-                             f"markers {hidden}; label another frame")
+            what = "unobserved parameters" if isinstance(markers, ParameterSource) else "occluded markers"
+            raise InputError(f"{lab.path}: labelled frame {markers.times[r]:g} of {markers.prim_path} has {what} "
+                             f"{hidden}; label another frame")
     X_l = X_all[rows_l]
     Y_l = np.zeros((len(mine), len(character.names)))
     for lib in dict.fromkeys(lab.pose_animation_path for lab in mine):
@@ -68,7 +76,7 @@ def gather_training(stage, correspondence_paths, markers, character: CharacterSp
 
     x_rows, y_blocks = [], []
     for src in unlabeled:
-        if src.kind == "markers":
+        if src.kind == "markers" or src.source_path == markers.prim_path:
             if src.source_path != markers.prim_path:
                 log.warning("%s: unlabelled source %s refers to %s, not %s: skipped", where, src.path,
                             src.source_path, markers.prim_path)
@@ -101,7 +109,7 @@ def gather_training(stage, correspondence_paths, markers, character: CharacterSp
     lix = np.array([i for i, r in enumerate(xr) if int(r) in label_set], dtype=np.intp)
     return TrainingData(
         X_l=X_l, Y_l=Y_l, X_u=X_u, Y_u=Y_u,
-        source_names=coordinate_names(markers.names), target_names=character.names, marker_names=markers.names,
+        source_names=source_column_names(markers), target_names=character.names, marker_names=markers.names,
         labeled_index_x=lix if lix.size else None, labeled_index_y=None,
         label_paths=tuple(lab.path for lab in mine),
         info={"unlabeled_rows": xr},

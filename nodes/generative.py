@@ -227,7 +227,8 @@ class GenerativeSourceMap(Node):
     writes_output = True
     inputs = (
         Port("model", "RetargetModel", required=True),
-        Port("markers", "MarkerSet", required=True, doc="the (stabilised) markers of the shot"),
+        Port("markers", "any", required=True, doc="the shot's source: the (stabilised) MarkerSet, or a "
+             "ParameterSource (ReadSourceParameters; no cleaned markers then)"),
         Port("transforms", "HeadTransforms", doc="head transforms to put the cleaned markers back in capture space"),
         Port("mode", "token", "online", choices=("online", "offline", "independent"),
              doc="'online' (causal), 'offline' (whole shot, smoothed) or 'independent'"),
@@ -245,7 +246,7 @@ class GenerativeSourceMap(Node):
         from dataclasses import replace
 
         from usdretarget.model.generative_steps import generative_map_source
-        from usdretarget_nodes.types import coordinate_names
+        from usdretarget_nodes.types import coordinate_names, source_units_are_meters
 
         _check_generative(model, self.prim_path)
         X, O = _model_columns(model, markers, self.prim_path)
@@ -260,8 +261,10 @@ class GenerativeSourceMap(Node):
                 raise InputError(f"{self.prim_path}: {exc}") from None
             bar.update(markers.n_frames)
         names = model.normalizer_x_.names
-        cleaned = None  # only when the model's columns are whole markers (x, y, z in order)
-        if names is None:
+        cleaned = None  # only when the source is markers and the model's columns are whole markers (x, y, z)
+        if not source_units_are_meters(markers):
+            pass
+        elif names is None:
             cleaned = replace(markers, points=res.X.reshape(markers.n_frames, -1, 3), valid=np.ones_like(markers.valid))
         else:
             model_markers = tuple(dict.fromkeys(n.rsplit(".", 1)[0] for n in names))
@@ -341,21 +344,24 @@ NODE_TYPES = (StandardizeTargets, FitPosePrior, MarkerPCA, FitLinearMap, Generat
               GenerativeCompletePose)
 
 
-def author_generative_graph(stage, path: str = "/GenerativeGraph", *, markers: str, correspondences: str,
-                            character: str, extra_parameters=(), model_path: str = "", mode: str = "online"):
+def author_generative_graph(stage, path: str = "/GenerativeGraph", *, markers: str | None = None,
+                            correspondences: str, character: str, extra_parameters=(), model_path: str = "",
+                            mode: str = "online", source_animation: str | None = None, source_parameters=()):
     """Define ``path`` as a RetargetGraph running the generative family (``Retargeter()``'s default) from markers
-    to the character's animation, one node per step; returns the graph prim."""
+    (or the curves of ``source_animation``, see ``graphs.author_source``) to the character's animation, one node
+    per step; returns the graph prim."""
     from usdretarget.graph.usd_graph import author_graph, author_node
     import usdretarget_nodes as N
+    from usdretarget_nodes.graphs import author_source
 
     graph = author_graph(stage, path)
     p = f"{path}/"
-    author_node(stage, p + "ReadMarkers", N.ReadMarkers, rels={"markers": markers})
-    author_node(stage, p + "Stabilize", N.StabilizeHead, connect={"markers": "ReadMarkers.markers"})
+    src = author_source(stage, p, markers=markers, source_animation=source_animation,
+                        source_parameters=source_parameters)
     author_node(stage, p + "Character", N.ReadCharacterParameters, rels={"animation": character},
                 values={"extraParameters": list(extra_parameters)})
     author_node(stage, p + "Correspondences", N.ReadCorrespondences, rels={"correspondences": correspondences},
-                connect={"markers": "Stabilize.markers", "character": "Character.character"})
+                connect={"markers": src["markers"], "character": "Character.character"})
     author_node(stage, p + "Standardize", StandardizeTargets, connect={"training": "Correspondences.training"})
     author_node(stage, p + "PosePrior", FitPosePrior, connect={"targets": "Standardize.targets"})
     author_node(stage, p + "MarkerPCA", MarkerPCA, connect={"training": "Correspondences.training"})
@@ -364,7 +370,7 @@ def author_generative_graph(stage, path: str = "/GenerativeGraph", *, markers: s
                          "poseModel": "PosePrior.poseModel", "markerSpace": "MarkerPCA.markerSpace"},
                 values={"modelPath": model_path})
     author_node(stage, p + "SourceMap", GenerativeSourceMap,
-                connect={"model": "Train.model", "markers": "Stabilize.markers", "transforms": "Stabilize.transforms"},
+                connect={"model": "Train.model", **src},
                 values={"mode": mode})
     author_node(stage, p + "TargetMap", GenerativeTargetMap,
                 connect={"model": "Train.model", "latents": "SourceMap.latents"})

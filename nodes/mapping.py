@@ -40,18 +40,20 @@ def _check_family(model, where: str) -> None:
 
 
 def _model_columns(model, markers, where: str):
-    """(X (T, dx), observed (T, dx)) of ``markers`` in the model's source column order (matched by name)."""
+    """(X (T, dx), observed (T, dx)) of the source ``markers`` (MarkerSet or ParameterSource) in the model's
+    source column order (matched by name)."""
     from usdretarget.usd.model_io import match_names
-    from usdretarget_nodes.types import coordinate_names
+    from usdretarget_nodes.types import check_source, source_column_names
 
+    check_source(markers, where)
     X, O = markers.flatten()
     names = model.normalizer_x_.names
     if names is None:
         if X.shape[1] != model.normalizer_x_.n_features:
-            raise InputError(f"{where}: the model expects {model.normalizer_x_.n_features} marker coordinates, "
+            raise InputError(f"{where}: the model expects {model.normalizer_x_.n_features} source columns, "
                              f"{markers.prim_path} has {X.shape[1]}")
         return X, O
-    cols = match_names(names, coordinate_names(markers.names), what="marker coordinate", source=markers.prim_path)
+    cols = match_names(names, source_column_names(markers), what="source column", source=markers.prim_path)
     return X[:, cols], O[:, cols]
 
 
@@ -63,11 +65,13 @@ class SourceMap(Node):
     writes_output = True
     inputs = (
         Port("model", "RetargetModel", required=True),
-        Port("markers", "MarkerSet", required=True, doc="the (stabilised) markers of the shot"),
+        Port("markers", "any", required=True, doc="the shot's source: the (stabilised) MarkerSet, or a "
+             "ParameterSource (ReadSourceParameters; no cleaned markers then)"),
         Port("transforms", "HeadTransforms", doc="head transforms to put the cleaned markers back in capture space"),
         Port("mode", "token", "online", doc="'online' (causal, real time), 'offline' (smoother) or 'independent'",
              choices=("online", "offline", "independent")),
-        Port("sigmaC", "double", -1.0, doc="marker noise std in stage units (negative: the model's own noise)"),
+        Port("sigmaC", "double", -1.0, doc="marker noise std in stage units, or parameter units for a "
+             "ParameterSource (negative: the model's own noise)"),
         Port("sigmaT", "double", -1.0, doc="temporal smoothness, stage units per second (negative: 3 normalised "
                                            "units per second; inf: none)"),
         Port("writeCleaned", "bool", True, doc="write the cleaned markers"),
@@ -87,7 +91,9 @@ class SourceMap(Node):
         X, O = _model_columns(model, markers, self.prim_path)
         Xn = nx.transform(np.where(O, X, nx.mean))
         Oa = O[:, nx.active]
-        mpu = _stage_mpu(ctx.stage) if ctx.stage is not None else 1.0
+        from usdretarget_nodes.types import source_units_are_meters
+
+        mpu = _stage_mpu(ctx.stage) if ctx.stage is not None and source_units_are_meters(markers) else 1.0
         sigma_c = (np.full(nx.n_active, float(np.sqrt(1.0 / model.model_.theta_x[2]))) if sigmaC < 0
                    else nx.transform_noise(float(sigmaC) * mpu))
         sigma_t = (np.full(nx.n_active, DEFAULT_SIGMA_T_N) if sigmaT < 0 else nx.transform_noise(float(sigmaT) * mpu))
@@ -99,8 +105,10 @@ class SourceMap(Node):
                 raise InputError(f"{self.prim_path}: {exc}") from None
             bar.update(markers.n_frames)
         X_clean = nx.inverse_transform(res.X)
-        cleaned = None  # only when the model's columns are whole markers (x, y, z in order)
-        if nx.names is None:
+        cleaned = None  # only when the source is markers and the model's columns are whole markers (x, y, z)
+        if not source_units_are_meters(markers):
+            pass
+        elif nx.names is None:
             cleaned = replace(markers, points=X_clean.reshape(markers.n_frames, -1, 3), valid=np.ones_like(markers.valid))
         else:
             from usdretarget_nodes.types import coordinate_names

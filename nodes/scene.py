@@ -8,7 +8,7 @@ import numpy as np
 
 from usdretarget.errors import InputError
 from usdretarget.graph import REL, Node, Port
-from usdretarget_nodes.types import CharacterSpec, TrainingData, coordinate_names
+from usdretarget_nodes.types import CharacterSpec, ParameterSource, TrainingData, coordinate_names
 
 log = logging.getLogger("usdretarget.nodes.scene")
 
@@ -39,6 +39,91 @@ class ReadMarkers(Node):
         ctx.report("markers", f"{ms.n_markers} on {path} ({int((~ms.valid).sum())} occluded samples)")
         ctx.report("frames", ms.n_frames)
         return {"markers": ms}
+
+
+def _animation_path(ctx, targets, what: str, where: str) -> str:
+    """The SkelAnimation at (or bound to) the single target of ``inputs:<what>``."""
+    from pxr import UsdSkel
+
+    from usdretarget.usd.rigs import resolve_animation
+
+    target = _one(targets, what, where)
+    prim = ctx.stage.GetPrimAtPath(target)
+    if not prim:
+        raise InputError(f"{where}.inputs:{what}: no prim at {target}")
+    if prim.IsA(UsdSkel.Animation):
+        return target
+    anim = resolve_animation(ctx.stage, target)
+    if anim is None:
+        raise InputError(f"{where}.inputs:{what}: {target} has no SkelAnimation bound")
+    return str(anim.GetPath())
+
+
+def read_source_parameters(stage, anim_path: str, *, extra_parameters=(), include=None, exclude=None,
+                           valid_attribute: str = "retarget:valid", where: str = "") -> ParameterSource:
+    """A SkelAnimation's blendShapeWeights (+ named float attributes on it) as a ParameterSource.
+
+    Frames: the union of the time samples of the weights, the extra attributes and ``valid_attribute``; rows
+    where ``valid_attribute`` (a time-sampled bool, as written by ``import-llf``) is False, and NaN values, are
+    unobserved. Without that attribute every row is observed.
+    """
+    from pxr import Usd, UsdSkel
+
+    from usdretarget.usd.rigs import read_parameters
+
+    prim = stage.GetPrimAtPath(anim_path)
+    attrs = [UsdSkel.Animation(prim).GetBlendShapeWeightsAttr()]
+    for name in extra_parameters:
+        attr = prim.GetAttribute(name)
+        if not attr:
+            raise InputError(f"{where}.inputs:extraParameters: {anim_path} has no attribute {name!r}")
+        attrs.append(attr)
+    valid_attr = prim.GetAttribute(valid_attribute) if valid_attribute else None
+    if valid_attr:
+        attrs.append(valid_attr)
+    times = sorted({float(t) for a in attrs for t in a.GetTimeSamples()})
+    if not times:
+        raise InputError(f"{where}: {anim_path} has no time samples to use as a source")
+    track = read_parameters(stage, anim_path, times=times, include=include, exclude=exclude)
+    values = track.values
+    names = track.names
+    if extra_parameters:
+        extra = read_parameters(stage, {n: f"{anim_path}.{n}" for n in extra_parameters}, times=times)
+        values, names = np.hstack([values, extra.values]), names + extra.names
+    rows = np.ones(len(times), dtype=bool)
+    if valid_attr:
+        q = Usd.AttributeQuery(valid_attr)
+        rows = np.array([bool(q.Get(Usd.TimeCode(t))) if q.Get(Usd.TimeCode(t)) is not None else True
+                         for t in times])
+    valid = rows[:, None] & np.isfinite(values)
+    return ParameterSource(names, np.where(valid, values, 0.0), valid, np.asarray(times),
+                           float(stage.GetTimeCodesPerSecond()), anim_path)
+
+
+class ReadSourceParameters(Node):
+    type_name = "ReadSourceParameters"
+    version = 1
+    doc = ("Use a SkelAnimation as the source space in place of markers (e.g. ARKit curves from import-llf): its "
+           "blend-shape weights plus named float attributes; rows with retarget:valid false are unobserved.")
+    reads_scene = True
+    inputs = (
+        Port("animation", REL, required=True, doc="the source SkelAnimation (or Skeleton/SkelRoot bound to one)"),
+        Port("extraParameters", "token[]", (), doc="float attributes on the animation prim that are source columns too"),
+        Port("include", "token[]", (), doc="fnmatch globs of blend shapes to keep (empty: all)"),
+        Port("exclude", "token[]", (), doc="fnmatch globs of blend shapes to drop"),
+        Port("validAttribute", "token", "retarget:valid", doc="time-sampled bool marking tracked rows ('' : none)"),
+    )
+    outputs = (Port("source", "ParameterSource", doc="values (T, P) in their own units, valid (T, P), time codes"),)
+
+    def compute(self, ctx, animation, extraParameters, include, exclude, validAttribute):
+        anim_path = _animation_path(ctx, animation, "animation", self.prim_path)
+        src = read_source_parameters(ctx.stage, anim_path, extra_parameters=tuple(extraParameters),
+                                     include=list(include) or None, exclude=list(exclude) or None,
+                                     valid_attribute=str(validAttribute), where=self.prim_path)
+        lost = int((~src.valid.all(axis=1)).sum())
+        ctx.report("source", f"{len(src.names)} curves on {anim_path} ({lost} rows without tracking)")
+        ctx.report("frames", src.n_frames)
+        return {"source": src}
 
 
 class StabilizeHead(Node):
@@ -79,23 +164,9 @@ class ReadCharacterParameters(Node):
     outputs = (Port("character", "CharacterSpec"),)
 
     def compute(self, ctx, animation, extraParameters, include, exclude):
-        from pxr import UsdSkel
-
         from usdretarget.usd.rigs import filter_names, read_parameters
 
-        target = _one(animation, "animation", self.prim_path)
-        prim = ctx.stage.GetPrimAtPath(target)
-        if not prim:
-            raise InputError(f"{self.prim_path}.inputs:animation: no prim at {target}")
-        if prim.IsA(UsdSkel.Animation):
-            anim_path = target
-        else:
-            from usdretarget.usd.rigs import resolve_animation
-
-            anim = resolve_animation(ctx.stage, target)
-            if anim is None:
-                raise InputError(f"{self.prim_path}.inputs:animation: {target} has no SkelAnimation bound")
-            anim_path = str(anim.GetPath())
+        anim_path = _animation_path(ctx, animation, "animation", self.prim_path)
         track = read_parameters(ctx.stage, anim_path, times=[ctx.stage.GetStartTimeCode()])
         keep = filter_names(track.names, list(include) or None, list(exclude) or None)
         shapes = tuple(track.names[k] for k in keep)
@@ -116,7 +187,8 @@ class ReadCorrespondences(Node):
     reads_scene = True
     inputs = (
         Port("correspondences", REL, required=True, doc="prims holding RetargetLabel / RetargetUnlabeledSource prims"),
-        Port("markers", "MarkerSet", required=True, doc="the (stabilised) marker set the labels refer to"),
+        Port("markers", "any", required=True, doc="the source the labels refer to: the (stabilised) MarkerSet, or "
+             "a ParameterSource (ReadSourceParameters)"),
         Port("character", "CharacterSpec", required=True),
     )
     outputs = (Port("training", "TrainingData"),)
@@ -130,5 +202,5 @@ class ReadCorrespondences(Node):
         return {"training": data}
 
 
-NODE_TYPES = (ReadMarkers, StabilizeHead, ReadCharacterParameters, ReadCorrespondences)
+NODE_TYPES = (ReadMarkers, ReadSourceParameters, StabilizeHead, ReadCharacterParameters, ReadCorrespondences)
 __all__ = [c.__name__ for c in NODE_TYPES] + ["coordinate_names", "TrainingData"]

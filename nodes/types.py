@@ -89,3 +89,69 @@ class Selection:
 def coordinate_names(markers) -> tuple[str, ...]:
     """``name.x``, ``name.y``, ``name.z`` per marker (the X[t, 3m + c] column order)."""
     return tuple(f"{n}.{c}" for n in markers for c in "xyz")
+
+
+@dataclass
+class ParameterSource:
+    """A source space of float curves (e.g. ARKit blend-shape weights of a SkelAnimation, plus named float
+    attributes), used in place of a marker set: names (P,) = columns; values (T, P) in their own units
+    (unobserved entries 0); valid (T, P) bool (False where tracking was lost); times (T,) stage time codes;
+    prim_path: the SkelAnimation labels and unlabelled ranges refer to.
+    """
+
+    names: tuple[str, ...]
+    values: np.ndarray
+    valid: np.ndarray
+    times: np.ndarray
+    time_codes_per_second: float = 24.0
+    prim_path: str = ""
+
+    def __post_init__(self) -> None:
+        self.names = tuple(str(n) for n in self.names)
+        self.values = np.asarray(self.values, dtype=np.float64)
+        self.valid = np.asarray(self.valid, dtype=bool)
+        self.times = np.asarray(self.times, dtype=np.float64).reshape(-1)
+        shape = (self.times.size, len(self.names))
+        if self.values.shape != shape or self.valid.shape != shape:
+            raise ValueError(f"ParameterSource {self.prim_path}: values {self.values.shape} / valid "
+                             f"{self.valid.shape} do not match {shape[0]} times x {shape[1]} parameters")
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.times.size)
+
+    @property
+    def seconds(self) -> np.ndarray:
+        """Times in seconds (stage time codes / timeCodesPerSecond)."""
+        return self.times / float(self.time_codes_per_second)
+
+    @property
+    def column_names(self) -> tuple[str, ...]:
+        return self.names
+
+    def flatten(self) -> tuple[np.ndarray, np.ndarray]:
+        """(X (T, P), observed (T, P) bool); unobserved entries of X are NaN."""
+        x = self.values.copy()
+        x[~self.valid] = np.nan
+        return x, self.valid.copy()
+
+
+def check_source(source, where: str) -> None:
+    """InputError unless ``source`` is a MarkerSet or a ParameterSource (the source inputs are typed ``any``)."""
+    from usdretarget.errors import InputError
+    from usdretarget.usd.markers import MarkerSet
+
+    if not isinstance(source, (MarkerSet, ParameterSource)):
+        raise InputError(f"{where}.inputs:markers: expected a MarkerSet or a ParameterSource, got "
+                         f"{type(source).__name__}")
+
+
+def source_column_names(source) -> tuple[str, ...]:
+    """The columns of ``source.flatten()``: a ParameterSource's names, or a MarkerSet's ``marker.x|y|z``."""
+    cols = getattr(source, "column_names", None)
+    return tuple(cols) if cols is not None else coordinate_names(source.names)
+
+
+def source_units_are_meters(source) -> bool:
+    """True for marker sets (scene lengths), False for parameter sources (their own units)."""
+    return not isinstance(source, ParameterSource)
