@@ -65,7 +65,7 @@ class SourceMap(Node):
     writes_output = True
     inputs = (
         Port("model", "RetargetModel", required=True),
-        Port("markers", "any", required=True, doc="the shot's source: the (stabilised) MarkerSet, or a "
+        Port("markers", "MarkerSet|ParameterSource", required=True, doc="the shot's source: the (stabilised) MarkerSet, or a "
              "ParameterSource (ReadSourceParameters; no cleaned markers then)"),
         Port("transforms", "HeadTransforms", doc="head transforms to put the cleaned markers back in capture space"),
         Port("mode", "token", "online", doc="'online' (causal, real time), 'offline' (smoother) or 'independent'",

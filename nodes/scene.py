@@ -187,7 +187,7 @@ class ReadCorrespondences(Node):
     reads_scene = True
     inputs = (
         Port("correspondences", REL, required=True, doc="prims holding RetargetLabel / RetargetUnlabeledSource prims"),
-        Port("markers", "any", required=True, doc="the source the labels refer to: the (stabilised) MarkerSet, or "
+        Port("markers", "MarkerSet|ParameterSource", required=True, doc="the source the labels refer to: the (stabilised) MarkerSet, or "
              "a ParameterSource (ReadSourceParameters)"),
         Port("character", "CharacterSpec", required=True),
     )

@@ -175,3 +175,17 @@ def test_node_failure_exit_1_nothing_written(shot, monkeypatch, capsys):
     assert "/Graph/TargetMap (TargetMap) failed: simulated failure" in capsys.readouterr().err
     assert not (shot.parent / "shot_retargeted.usda").exists()
     assert not (shot.parent / "shot_retarget.usdc").exists()
+
+
+def test_source_input_of_the_wrong_kind_is_refused_before_running(shot, capsys):
+    """The source map's markers input takes a MarkerSet or a ParameterSource, checked at validation time."""
+    graph = shot.parent / "graph.usda"
+    text = graph.read_text()
+    wrong = text.replace("token inputs:markers.connect = </Graph/Stabilize.outputs:markers>",
+                         "token inputs:markers.connect = </Graph/Stabilize.outputs:transforms>")
+    assert wrong.count("outputs:transforms>") > text.count("outputs:transforms>")
+    graph.write_text(wrong)
+    assert main(["run", str(shot)]) == 2
+    err = capsys.readouterr().err
+    assert "inputs:markers: type mismatch" in err and "MarkerSet|ParameterSource" in err
+    assert outputs(shot.parent) == []

@@ -43,8 +43,11 @@ def accepts_usd_type(port_type: str, usd_type: str) -> bool:
 
 
 def connectable(out_type: str, in_type: str) -> bool:
-    """True when an output of ``out_type`` may be connected to an input of ``in_type`` (``any`` takes all)."""
-    return in_type == "any" or out_type == in_type or (
+    """True when an output of ``out_type`` may be connected to an input of ``in_type``.
+
+    ``any`` takes all; an opaque input type may name alternatives separated by ``|`` (``"MarkerSet|ParameterSource"``),
+    so an input that accepts several kinds of value is still checked before anything runs."""
+    return in_type == "any" or out_type == in_type or out_type in in_type.split("|") or (
         is_literal(in_type) and is_literal(out_type) and out_type in LITERAL_TYPES[in_type]
     )
 
