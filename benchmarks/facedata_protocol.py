@@ -7,7 +7,7 @@ cheekPuff to both sides, tongueOut dropped); markers are its 68 landmark vertice
 same curves.  Rows where tracking was lost are removed.
 
 Everything here is data preparation and scoring; the models are the project's own (usdretarget.model) and the
-rigs/takes are read with the project's readers (usdretarget.usd.rigs, usdretarget.io.llf).  Deformed marker
+takes are prepared by usdretarget.realdata, the same code that builds the real-data shot stage.  Deformed marker
 sequences are cached as npz under benchmarks/results/cache (gitignored).
 """
 
@@ -21,22 +21,21 @@ from pathlib import Path
 
 import numpy as np
 
+from usdretarget import realdata
+from usdretarget.usd.channel_map import arkit_to_ict_map
+
 log = logging.getLogger("usdretarget.benchmarks.facedata")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 CACHE_DIR = RESULTS_DIR / "cache"
 
-ICT_RIG = "rigs/ict_facekit_face.usdc"
-MH_RIG = "rigs/makehuman_arkit_head.usdc"
-LABEL_TAKE = "alex_rom_3"
-UNLABELED_TARGET_TAKE = "alex_rom_4"
+LABEL_TAKE = realdata.LABEL_TAKE
+UNLABELED_TARGET_TAKE = realdata.POSE_TAKE
 TUNE_TAKES = ("facial",)
 REPORT_TAKES = ("S07-001", "S88-001")
-NOISE_M = 0.0005  # marker noise, metres (0.5 mm)
-N_EXTRA_MARKERS = 40
-FACE_VERTEX_END = 9409  # vertices 0..9408 are the face region of the ICT mesh
-CACHE_VERSION = 1
+NOISE_M = realdata.NOISE_M  # marker noise, metres (0.5 mm)
+CACHE_VERSION = 2  # 2: takes prepared by usdretarget.realdata (the real-data shot's own code)
 
 
 def facedata_root() -> Path | None:
@@ -47,42 +46,14 @@ def facedata_root() -> Path | None:
 
 
 def arkit_to_ict(name: str, ict_names=()) -> tuple[str, ...]:
-    """ICT blend-shape name(s) driven by one ARKit curve (camelCase); () for tongueOut.  A name the ICT rig has
-    as is (jawLeft, mouthRight, ...) maps to itself."""
-    try:  # H2a's map, when shipped, is the authority
-        from usdretarget.usd.channel_map import arkit_to_ict_map  # type: ignore
-
-        table = arkit_to_ict_map()
-        value = table.get(name, ())
-        return (value,) if isinstance(value, str) else tuple(value)
-    except ImportError:
-        pass
-    if name == "tongueOut":
-        return ()
-    if name in ict_names:
-        return (name,)
-    if name in ("browInnerUp", "cheekPuff"):
-        return (name + "_L", name + "_R")
-    if name.endswith("Left"):
-        return (name[:-4] + "_L",)
-    if name.endswith("Right"):
-        return (name[:-5] + "_R",)
-    return (name,)
+    """ICT blend-shape name(s) driven by one ARKit curve (camelCase); () for tongueOut (the shipped ARKit → ICT
+    channel map, :func:`usdretarget.usd.channel_map.arkit_to_ict_map`)."""
+    return tuple(arkit_to_ict_map().get(name, ()))
 
 
 def ict_weight_matrix(arkit_names, ict_names) -> np.ndarray:
     """(52, S_ict) matrix A with ICT weights = ARKit curves @ A (ones where a curve drives a shape)."""
-    A = np.zeros((len(arkit_names), len(ict_names)))
-    index = {n: j for j, n in enumerate(ict_names)}
-    for i, name in enumerate(arkit_names):
-        for target in arkit_to_ict(name, tuple(ict_names)):
-            if target not in index:
-                raise KeyError(f"ICT rig has no blend shape {target!r} (driven by ARKit {name!r})")
-            A[i, index[target]] = 1.0
-    missing = [n for j, n in enumerate(ict_names) if not A[:, j].any()]
-    if missing:
-        log.warning("ICT shapes driven by no ARKit curve: %s", missing)
-    return A
+    return arkit_to_ict_map().matrix(arkit_names, ict_names)
 
 
 # ----------------------------------------------------------------------------------------------- takes
@@ -99,97 +70,23 @@ class Take:
     target_names: tuple[str, ...]
 
 
-def read_curves(root: Path, take: str):
-    """(times_s (T,), curves (T, 52) in Live Link order, names) of the valid rows of ``take``."""
-    from usdretarget.io.llf import read_live_link_face
-
-    t = read_live_link_face(root / "performances" / f"{take}.csv.gz")
-    keep = t.valid & np.all(np.isfinite(t.weights), axis=1)
-    return t.times_s[keep], t.weights[keep], tuple(t.curve_names)
-
-
-def _open(path: Path):
-    from pxr import Usd
-
-    stage = Usd.Stage.Open(str(path))
-    if stage is None:
-        raise FileNotFoundError(path)
-    return stage
-
-
-def target_names(root: Path) -> tuple[str, ...]:
-    """The MakeHuman head's 52 ARKit channel names in its own blend-shape order (visemes excluded)."""
-    from usdretarget.io.llf import ARKIT_NAMES
-    from usdretarget.usd.rigs import read_blendshape_rig
-
-    stage = _open(root / MH_RIG)
-    rig = read_blendshape_rig(stage, stage.GetDefaultPrim().GetPath())
-    names = tuple(n for n in rig.names if n in ARKIT_NAMES)
-    if len(names) != 52:
-        raise ValueError(f"MakeHuman rig has {len(names)} ARKit channels, expected 52")
-    return names
-
-
-def _ict_rig(root: Path):
-    from usdretarget.usd.rigs import read_blendshape_rig
-
-    stage = _open(root / ICT_RIG)
-    rig = read_blendshape_rig(stage, stage.GetDefaultPrim().GetPath())
-    mesh = stage.GetPrimAtPath(rig.mesh_path)
-    landmarks = np.asarray(mesh.GetAttribute("facedata:landmarks68").Get(), dtype=np.int64)
-    return rig, landmarks
-
-
-def farthest_points(P: np.ndarray, seed_ids: np.ndarray, n: int, candidates: np.ndarray) -> np.ndarray:
-    """``n`` candidate ids picked greedily farthest from the seed set and the ones already picked."""
-    d = np.min(np.linalg.norm(P[candidates, None, :] - P[None, seed_ids, :], axis=2), axis=1)
-    picked = []
-    for _ in range(n):
-        j = int(np.argmax(d))
-        picked.append(int(candidates[j]))
-        d = np.minimum(d, np.linalg.norm(P[candidates] - P[candidates[j]], axis=1))
-    return np.asarray(picked, dtype=np.int64)
-
-
-def marker_ids(rig, landmarks: np.ndarray) -> np.ndarray:
-    """68 landmarks + 40 farthest-point samples over the face vertices 0–9408 (rest pose)."""
-    cand = np.setdiff1d(np.arange(min(FACE_VERTEX_END, rig.neutral.shape[0])), landmarks)
-    extra = farthest_points(np.asarray(rig.neutral), landmarks, N_EXTRA_MARKERS, cand)
-    return np.concatenate([landmarks, extra])
-
-
-def _deform_markers(rig, ict_weights: np.ndarray, ids: np.ndarray, chunk: int = 256) -> np.ndarray:
-    """(T, M, 3) positions of vertices ``ids`` in scene units, through the project's deformer."""
-    from usdretarget.usd.rigs import deform
-
-    out = np.empty((ict_weights.shape[0], ids.size, 3))
-    for s in range(0, ict_weights.shape[0], chunk):
-        out[s:s + chunk] = np.asarray(deform(rig, ict_weights[s:s + chunk]))[:, ids, :]
-    return out
-
-
 def load_take(root: Path, take: str, *, cache_dir: Path | None = None, noise_m: float = NOISE_M) -> Take:
-    """Curves, noisy markers and times of ``take`` (cached npz keyed by take, noise and cache version, under
-    ``cache_dir`` or the module's CACHE_DIR)."""
+    """Curves, noisy markers and times of ``take``, prepared by :func:`usdretarget.realdata.load_take` (so the
+    real-data shot and the benchmark see the same frames), cached as npz keyed by take, noise and cache version
+    under ``cache_dir`` or the module's CACHE_DIR."""
     cache_dir = Path(CACHE_DIR if cache_dir is None else cache_dir)
-    key = hashlib.sha1(f"{take}|{noise_m}|{CACHE_VERSION}|{N_EXTRA_MARKERS}".encode()).hexdigest()[:10]
+    key = hashlib.sha1(f"{take}|{noise_m}|{CACHE_VERSION}|{realdata.N_EXTRA_MARKERS}".encode()).hexdigest()[:10]
     path = cache_dir / f"markers_{take}_{key}.npz"
     if path.is_file():
         z = np.load(path, allow_pickle=False)
         return Take(take, z["times_s"], z["curves"], z["markers"], z["marker_ids"], tuple(z["target_names"]))
-    times, curves, llf_names = read_curves(root, take)
-    tnames = target_names(root)
-    rig, landmarks = _ict_rig(root)
-    ids = marker_ids(rig, landmarks)
-    A = ict_weight_matrix(llf_names, tuple(rig.names))
-    P = _deform_markers(rig, curves @ A, ids) * float(rig.meters_per_unit)
-    rng = np.random.default_rng(int.from_bytes(hashlib.sha1(take.encode()).digest()[:4], "little"))
-    X = P.reshape(P.shape[0], -1) + rng.normal(scale=noise_m, size=(P.shape[0], P.shape[1] * 3))
-    order = [llf_names.index(n) for n in tnames]
-    Y = curves[:, order]
+    tnames = realdata.target_names(root)
+    rig, ids = realdata.ict_markers(root)
+    data = realdata.load_take(root, take, rig, ids, tnames, noise_m=noise_m)
     cache_dir.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, times_s=times, curves=Y, markers=X, marker_ids=ids, target_names=np.array(tnames))
-    return Take(take, times, Y, X, ids, tnames)
+    np.savez_compressed(path, times_s=data.times_s, curves=data.curves, markers=data.markers, marker_ids=ids,
+                        target_names=np.array(tnames))
+    return Take(take, data.times_s, data.curves, data.markers, ids, tnames)
 
 
 # ----------------------------------------------------------------------------------------------- draws
