@@ -351,17 +351,13 @@ def author_generative_graph(stage, path: str = "/GenerativeGraph", *, markers: s
     (or the curves of ``source_animation``, see ``graphs.author_source``) to the character's animation, one node
     per step; returns the graph prim."""
     from usdretarget.graph.usd_graph import author_graph, author_node
-    import usdretarget_nodes as N
-    from usdretarget_nodes.graphs import author_source
+    from usdretarget_nodes.graphs import author_inputs, author_outputs
 
     graph = author_graph(stage, path)
     p = f"{path}/"
-    src = author_source(stage, p, markers=markers, source_animation=source_animation,
+    src = author_inputs(stage, p, character=character, extra_parameters=extra_parameters,
+                        correspondences=correspondences, markers=markers, source_animation=source_animation,
                         source_parameters=source_parameters)
-    author_node(stage, p + "Character", N.ReadCharacterParameters, rels={"animation": character},
-                values={"extraParameters": list(extra_parameters)})
-    author_node(stage, p + "Correspondences", N.ReadCorrespondences, rels={"correspondences": correspondences},
-                connect={"markers": src["markers"], "character": "Character.character"})
     author_node(stage, p + "Standardize", StandardizeTargets, connect={"training": "Correspondences.training"})
     author_node(stage, p + "PosePrior", FitPosePrior, connect={"targets": "Standardize.targets"})
     author_node(stage, p + "MarkerPCA", MarkerPCA, connect={"training": "Correspondences.training"})
@@ -369,12 +365,6 @@ def author_generative_graph(stage, path: str = "/GenerativeGraph", *, markers: s
                 connect={"training": "Correspondences.training", "targets": "Standardize.targets",
                          "poseModel": "PosePrior.poseModel", "markerSpace": "MarkerPCA.markerSpace"},
                 values={"modelPath": model_path})
-    author_node(stage, p + "SourceMap", GenerativeSourceMap,
-                connect={"model": "Train.model", **src},
-                values={"mode": mode})
-    author_node(stage, p + "TargetMap", GenerativeTargetMap,
-                connect={"model": "Train.model", "latents": "SourceMap.latents"})
-    author_node(stage, p + "WriteAnimation", N.WriteAnimation,
-                connect={"animation": "TargetMap.animation", "character": "Character.character",
-                         "variance": "TargetMap.variance", "stddev": "TargetMap.stddev"})
+    author_outputs(stage, p, model="Train.model", src=src, mode=mode, source_map=GenerativeSourceMap,
+                   target_map=GenerativeTargetMap)
     return graph
