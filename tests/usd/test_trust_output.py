@@ -129,7 +129,7 @@ def test_read_only_output_refused_even_with_force(tmp_path, name):
     (b"", "empty"),
     (b"#usda 1.0\n(\n  doc = \"cut", "truncated or corrupt"),
     (b"PXR-USDC" + b"\x00" * 40, "truncated or corrupt"),
-    (b"\x89PNG garbage \x00\x01", "not a USD layer"),
+    (b"\x89PNG garbage \x00\x01" * 50, "corrupt or not a USD layer"),
 ])
 def test_damaged_file_at_output_name_says_what_is_wrong_and_force_replaces_it(tmp_path, content, reason):
     shot = _shot(tmp_path)

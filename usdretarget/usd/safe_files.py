@@ -75,8 +75,8 @@ def layer_file_state(path: str | os.PathLike) -> LayerFileState:
         layer = Sdf.Layer.OpenAsAnonymous(str(path))
     except Tf.ErrorException as exc:
         text = _pxr_text(exc)
-        hint = "truncated or corrupt" if re.search(r"truncat|corrupt|too small|parse error|not a valid", text, re.I) else \
-            "not a USD layer"
+        hint = "truncated or corrupt" if re.search(r"truncat|too small|parse error", text, re.I) else \
+            "corrupt or not a USD layer"
         return LayerFileState(path, "unreadable", f"{hint}: {text}")
     if layer is None:
         return LayerFileState(path, "unreadable", "not a USD layer")
