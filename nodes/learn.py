@@ -133,8 +133,9 @@ class TrainSGPLVM(Node):
         path = literals.get("modelPath") or ""
         if not path or not Path(path).is_file():
             return None
-        from usdretarget.usd.model_io import load_retargeter, read_model_layer
+        from usdretarget.usd.model_io import check_model_layer_file, load_retargeter, read_model_layer
 
+        check_model_layer_file(path, force=getattr(ctx.output, "force", False))  # refuse before "retraining"
         try:
             _arrays, meta = read_model_layer(path)
         except InputError as exc:

@@ -193,7 +193,7 @@ def test_label_on_an_imported_take_refuses_lost_tracking_rows(tmp_path):
     from pxr import Usd
 
     from usdretarget.io.llf import EXPECTED_HEADER, read_live_link_face
-    from usdretarget.io.to_usd import write_live_link_take
+    from usdretarget.usd.capture_layers import write_live_link_take
 
     rows = [",".join(EXPECTED_HEADER)]
     for i in range(6):

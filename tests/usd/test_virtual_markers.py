@@ -233,7 +233,7 @@ def test_farthest_point_sample_from_seed_set():
 def test_imported_live_link_take_drives_the_ict_face(facedata, tmp_path):
     """import-llf output -> SkelAnimation with ARKit names -> ICT face through the ARKit->ICT channel map."""
     from usdretarget.io.llf import read_live_link_face
-    from usdretarget.io.to_usd import write_live_link_take
+    from usdretarget.usd.capture_layers import write_live_link_take
     from usdretarget.usd.channel_map import arkit_to_ict_map
 
     take = read_live_link_face(facedata / "performances" / "apfel.csv.gz")

@@ -1,4 +1,9 @@
-"""``usdretarget import-c3d FILE.c3d|FILE.trc|FILE.csv --out FILE.usda [--start FRAME] [--rigid NAME ...]``."""
+"""``usdretarget import-c3d FILE.c3d|FILE.trc|FILE.csv --out FILE.usda [--start FRAME] [--rigid NAME ...] [--force]``.
+
+Exit code 2, nothing written, for bad input: an unreadable capture, a NaN/inf ``--start``, a ``--rate`` that is
+not finite and > 0, or an existing ``--out`` file that no usdretarget importer wrote (unless ``--force``) or that
+is read-only.
+"""
 
 from __future__ import annotations
 
@@ -19,7 +24,8 @@ def register(subparsers) -> None:
             "write a USD layer holding one marker set: a UsdGeom.Points with MocapMarkersAPI (marker names, "
             "capture rate), time-sampled points in the file's units (metersPerUnit set from them) and per-frame "
             "validity from the gaps. timeCodesPerSecond is the capture rate; time codes are the file's frame "
-            "numbers unless --start is given."
+            "numbers unless --start is given. An existing --out file is replaced only if a usdretarget importer "
+            "wrote it (else --force); a read-only one never. Exit code 0 written, 2 bad input (nothing written)."
         ),
     )
     p.add_argument("capture", metavar="FILE.c3d|FILE.trc|FILE.csv", help="C3D, TRC or marker CSV file")
@@ -35,6 +41,8 @@ def register(subparsers) -> None:
     )
     p.add_argument("--units", help="CSV only: length units of the values (m, cm, mm, ...)")
     p.add_argument("--rate", type=float, help="CSV only: capture rate in Hz (default: from the time column)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --out file even if no usdretarget importer wrote it")
     p.set_defaults(func=run)
 
 
@@ -42,7 +50,10 @@ def read_capture(path: Path, *, keep_zeros: bool = False, units: str | None = No
     """Read a capture file by its suffix (``.c3d``; ``.trc``/``.trc.gz``; ``.csv``/``.csv.gz`` with ``units``
     and optional ``rate``); other suffixes -> InputError."""
     from usdretarget.errors import InputError
+    from usdretarget.usd.capture_layers import finite_number
 
+    if rate is not None:
+        rate = finite_number(rate, "--rate", positive=True)
     name = path.name.lower()
     if name.endswith((".csv", ".csv.gz")):
         from usdretarget.io.marker_csv import read_marker_csv
@@ -64,11 +75,13 @@ def read_capture(path: Path, *, keep_zeros: bool = False, units: str | None = No
 
 
 def run(args) -> int:
-    from usdretarget.io.to_usd import write_marker_capture
+    from usdretarget.usd.capture_layers import finite_number, write_marker_capture
 
+    start = None if args.start is None else finite_number(args.start, "--start")
     capture = read_capture(Path(args.capture), keep_zeros=args.keep_zeros, units=args.units, rate=args.rate)
     out = write_marker_capture(
-        capture, Path(args.out), start=args.start, name=args.name, rigid_names=tuple(args.rigid), up_axis=args.up_axis
+        capture, Path(args.out), start=start, name=args.name, rigid_names=tuple(args.rigid), up_axis=args.up_axis,
+        force=args.force,
     )
     log.info(
         "%s: %d markers x %d frames at %g Hz (%s), %d gaps, from %s",

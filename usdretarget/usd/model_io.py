@@ -41,6 +41,7 @@ from pxr import Sdf, Vt
 from usdretarget.errors import InputError
 from usdretarget.usd.output import _provenance_value as _plain
 from usdretarget.usd.output import atomic_export, open_layer
+from usdretarget.usd.safe_files import check_replaceable
 
 __all__ = [
     "MODEL_FORMAT_VERSION",
@@ -49,6 +50,7 @@ __all__ = [
     "ModelMetadata",
     "write_model_layer",
     "read_model_layer",
+    "check_model_layer_file",
     "load_retargeter",
     "save_retargeter",
     "check_units",
@@ -268,6 +270,7 @@ def write_model_layer(
     prim_name: str = "Model",
     up_axis: str = "Y",
     extra: Mapping | None = None,
+    force: bool = False,
 ) -> Path:
     """Write a model layer (``.usdc`` compact, ``.usda`` readable) atomically; returns its path.
 
@@ -275,7 +278,8 @@ def write_model_layer(
     (:func:`input_hash_of`); ``source_names``/``target_names``: marker and parameter names in column order;
     ``meters_per_unit``: unit of the training markers; ``up_axis``: authored as layer metadata (Y is USD's
     fallback); ``extra``: plain values stored in ``customLayerData`` under ``usdretarget:<key>``.
-    An existing file at ``path`` that is not a usdretarget model layer is never overwritten (InputError).
+    An existing file at ``path`` that is read-only, unreadable or not a usdretarget model layer is never
+    overwritten (InputError, :func:`check_model_layer_file`); ``force`` lifts the last two.
     """
     from usdretarget import __version__
 
@@ -295,13 +299,8 @@ def write_model_layer(
         raise ValueError(f"up_axis: expected 'Y' or 'Z', got {up_axis!r}")
     src = _names("source_names", source_names)
     tgt = _names("target_names", target_names)
-    if dest.exists():
-        try:
-            ours = is_model_layer(open_layer(dest, what="model layer"))
-        except InputError:
-            ours = False
-        if not ours:
-            raise InputError(f"{dest}: exists and is not a usdretarget model layer; refusing to overwrite it")
+    check_replaceable(dest, owned=is_model_layer, what="a usdretarget model layer", force=force,
+                      remedy="rerun with --force to retrain and replace it")
 
     encoded = []
     used: set[str] = set()
@@ -354,15 +353,8 @@ def _get(prim: Sdf.PrimSpec, where: str, name: str, sdf_type=None):
     return attr, attr.default
 
 
-def read_model_layer(path: str | os.PathLike, *, prim_path: str | None = None) -> tuple[dict, ModelMetadata]:
-    """Read a model layer -> ``(arrays, metadata)``; arrays equal (same types, bit-exact) to what was written.
-
-    ``prim_path``: the RetargetModel prim (default: the layer's default prim, else its first RetargetModel
-    prim). Missing files, non-USD files, a missing prim, missing attributes or wrong value types raise
-    InputError naming the file, prim and attribute. The file is read from disk (no stale cached layer).
-    """
-    path = os.fspath(path)
-    layer = open_layer(path, what="model layer")
+def _model_prim(layer: Sdf.Layer, path: str, prim_path: str | None) -> tuple[Sdf.PrimSpec, str]:
+    """The RetargetModel prim spec (``prim_path``, else the default prim, else the first root model prim)."""
     if prim_path is None:
         if layer.defaultPrim:
             prim_path = "/" + layer.defaultPrim
@@ -372,81 +364,119 @@ def read_model_layer(path: str | os.PathLike, *, prim_path: str | None = None) -
                 raise InputError(f"{path}: no {MODEL_TYPE} prim (no defaultPrim and no root {MODEL_TYPE} prim)")
             prim_path = str(candidates[0].path)
     prim = layer.GetPrimAtPath(prim_path)
-    where = f"{path}:{prim_path}"
     if prim is None:
         raise InputError(f"{path}: model prim {prim_path} not found")
     if prim.typeName != MODEL_TYPE:
-        raise InputError(f"{where}: expected a {MODEL_TYPE} prim, found type {prim.typeName or '(none)'!r}")
+        raise InputError(f"{path}:{prim_path}: expected a {MODEL_TYPE} prim, found type {prim.typeName or '(none)'!r}")
+    return prim, prim_path
 
+
+def _read_header(prim: Sdf.PrimSpec, where: str) -> dict:
+    """formatVersion (checked), inputHash, metersPerUnit, sourceNames, targetNames, keys of a model prim."""
     _, version = _get(prim, where, _NS + "formatVersion", Sdf.ValueTypeNames.Int)
     if version > MODEL_FORMAT_VERSION or version < 1:
         raise InputError(
             f"{where}: model format version {version} is not supported (this usdretarget reads "
             f"1..{MODEL_FORMAT_VERSION}); upgrade usdretarget or retrain"
         )
-    _, input_hash = _get(prim, where, _NS + "inputHash", Sdf.ValueTypeNames.String)
-    _, mpu = _get(prim, where, _NS + "metersPerUnit", Sdf.ValueTypeNames.Double)
-    _, src = _get(prim, where, _NS + "sourceNames", Sdf.ValueTypeNames.TokenArray)
-    _, tgt = _get(prim, where, _NS + "targetNames", Sdf.ValueTypeNames.TokenArray)
-    _, keys = _get(prim, where, _NS + "keys", Sdf.ValueTypeNames.StringArray)
+    header = {"formatVersion": int(version)}
+    for name, sdf_type in (("inputHash", Sdf.ValueTypeNames.String), ("metersPerUnit", Sdf.ValueTypeNames.Double),
+                           ("sourceNames", Sdf.ValueTypeNames.TokenArray),
+                           ("targetNames", Sdf.ValueTypeNames.TokenArray), ("keys", Sdf.ValueTypeNames.StringArray)):
+        header[name] = _get(prim, where, _NS + name, sdf_type)[1]
+    return header
 
+
+def _data_attributes(prim: Sdf.PrimSpec) -> dict[str, Sdf.AttributeSpec]:
+    """Data attributes of a model prim by the dictionary key their customData records."""
     by_key: dict[str, Sdf.AttributeSpec] = {}
     for attr in prim.attributes:
         if attr.name.startswith(_DATA) and not attr.name.endswith(":shape"):
             key = dict(attr.customData.get(_CD) or {}).get("key")
             if isinstance(key, str):
                 by_key[key] = attr
+    return by_key
+
+
+def _expected_type(kind: str, dtype: str):
+    """The Sdf value type a data attribute of that codec kind and numpy dtype must have (None: no valid type)."""
+    if kind in ("array", "npscalar"):
+        return _ARRAY_TYPES.get(np.dtype(dtype), (None,))[0] if dtype else None
+    if kind in ("string_array", "str_list", "str_tuple"):
+        return Sdf.ValueTypeNames.StringArray
+    if kind == "npstr":
+        return Sdf.ValueTypeNames.String
+    return _SCALAR_TYPES.get(kind)
+
+
+def _read_entry(prim: Sdf.PrimSpec, where: str, attr: Sdf.AttributeSpec):
+    """One dictionary value from its data attribute (codec from customData, shape from ``<name>:shape``)."""
+    codec = dict(attr.customData.get(_CD) or {})
+    kind, dtype = codec.get("kind"), codec.get("dtype", "")
+    if not isinstance(kind, str) or not isinstance(dtype, str):
+        raise InputError(f"{where}.{attr.name}: customData {_CD}.kind/dtype missing")
+    if dtype:
+        try:
+            np.dtype(dtype)
+        except TypeError:
+            raise InputError(f"{where}.{attr.name}: customData dtype {dtype!r} is not a numpy dtype") from None
+    expected = _expected_type(kind, dtype)
+    if expected is None or attr.typeName != expected:
+        raise InputError(f"{where}.{attr.name}: type {attr.typeName} does not match kind {kind!r} dtype {dtype!r}")
+    _, value = _get(prim, where, attr.name)
+    shape = None
+    if kind in ("array", "string_array"):
+        _, shape_value = _get(prim, where, attr.name + ":shape", Sdf.ValueTypeNames.Int64Array)
+        shape = tuple(int(s) for s in shape_value)
+        if len(value) != int(np.prod(shape, dtype=np.int64)):
+            raise InputError(f"{where}.{attr.name}: {len(value)} values do not fill shape {shape}")
+    return _decode(f"{where}.{attr.name}", kind, dtype, value, shape)
+
+
+def read_model_layer(path: str | os.PathLike, *, prim_path: str | None = None) -> tuple[dict, ModelMetadata]:
+    """Read a model layer -> ``(arrays, metadata)``; arrays equal (same types, bit-exact) to what was written.
+
+    ``prim_path``: the RetargetModel prim (default: the layer's default prim, else its first RetargetModel
+    prim). Missing files, non-USD files, a missing prim, missing attributes or wrong value types raise
+    InputError naming the file, prim and attribute. The file is read from disk (no stale cached layer).
+    """
+    path = os.fspath(path)
+    layer = open_layer(path, what="model layer")
+    prim, prim_path = _model_prim(layer, path, prim_path)
+    where = f"{path}:{prim_path}"
+    header = _read_header(prim, where)
+    by_key = _data_attributes(prim)
     arrays: dict = {}
-    for key in keys:
+    for key in header["keys"]:
         attr = by_key.get(key)
         if attr is None:
             raise InputError(f"{where}: data attribute for key {key!r} missing")
-        codec = dict(attr.customData.get(_CD) or {})
-        kind, dtype = codec.get("kind"), codec.get("dtype", "")
-        if not isinstance(kind, str) or not isinstance(dtype, str):
-            raise InputError(f"{where}.{attr.name}: customData {_CD}.kind/dtype missing")
-        if dtype:
-            try:
-                np.dtype(dtype)
-            except TypeError:
-                raise InputError(f"{where}.{attr.name}: customData dtype {dtype!r} is not a numpy dtype") from None
-        shape = None
-        if kind in ("array", "string_array"):
-            _, shape_value = _get(prim, where, attr.name + ":shape", Sdf.ValueTypeNames.Int64Array)
-            shape = tuple(int(s) for s in shape_value)
-            expected = {"array": _ARRAY_TYPES.get(np.dtype(dtype), (None,))[0] if dtype else None,
-                        "string_array": Sdf.ValueTypeNames.StringArray}[kind]
-            if expected is None or attr.typeName != expected:
-                raise InputError(f"{where}.{attr.name}: type {attr.typeName} does not hold dtype {dtype!r}")
-            _, value = _get(prim, where, attr.name)
-            if len(value) != int(np.prod(shape, dtype=np.int64)):
-                raise InputError(f"{where}.{attr.name}: {len(value)} values do not fill shape {shape}")
-        else:
-            expected = _SCALAR_TYPES.get(kind)
-            if kind in ("str_list", "str_tuple"):
-                expected = Sdf.ValueTypeNames.StringArray
-            elif kind == "npscalar":
-                expected = _ARRAY_TYPES.get(np.dtype(dtype), (None,))[0] if dtype else None
-            elif kind == "npstr":
-                expected = Sdf.ValueTypeNames.String
-            if expected is None or attr.typeName != expected:
-                raise InputError(f"{where}.{attr.name}: type {attr.typeName} does not match kind {kind!r}")
-            _, value = _get(prim, where, attr.name)
-        arrays[key] = _decode(f"{where}.{attr.name}", kind, dtype, value, shape)
-
+        arrays[key] = _read_entry(prim, where, attr)
     custom = dict(layer.customLayerData)
     meta = ModelMetadata(
         path=path,
         prim_path=prim_path,
-        format_version=int(version),
-        input_hash=str(input_hash),
-        source_names=tuple(str(n) for n in src),
-        target_names=tuple(str(n) for n in tgt),
-        meters_per_unit=float(mpu),
+        format_version=header["formatVersion"],
+        input_hash=str(header["inputHash"]),
+        source_names=tuple(str(n) for n in header["sourceNames"]),
+        target_names=tuple(str(n) for n in header["targetNames"]),
+        meters_per_unit=float(header["metersPerUnit"]),
         usdretarget_version=str(custom.pop("usdretarget:version", "")),
         extra={k: v for k, v in custom.items() if k != MODEL_LAYER_KEY},
     )
     return arrays, meta
+
+
+def check_model_layer_file(path: str | os.PathLike, *, force: bool = False) -> None:
+    """Refuse, before any training, a file at a model path that training would have to replace.
+
+    Nothing there, or a layer stamped as a usdretarget model layer: fine (reused when its inputs match, else
+    retrained and replaced). A read-only file, an unreadable one (truncated, corrupt, not USD) or a layer that
+    is not a usdretarget model layer: InputError saying which and how to regenerate it (``--force``, which
+    lifts the last two). Call it before deciding to retrain, so nothing trains only to be refused.
+    """
+    check_replaceable(path, owned=is_model_layer, what="a usdretarget model layer", force=force,
+                      remedy="rerun with --force to retrain and replace it")
 
 
 # ------------------------------------------------------------------------------------ retargeter glue

@@ -1,7 +1,10 @@
 """Capture files into USD layers: a Live Link Face take as a SkelAnimation, a marker capture as a marker set.
 
 Every layer is built with the Sdf API inside an ``Sdf.ChangeBlock`` and saved atomically (export to a temporary
-file beside the output, then rename), so a failed import never leaves a partial file.
+file beside the output, then rename), so a failed or killed import never leaves a partial file. An existing
+file at the output path is replaced only when an importer of usdretarget wrote it (:func:`is_import_layer`: the
+stamp ``customLayerData["usdretarget"]["generator"] = "usdretarget <version> import-llf|import-c3d"``), or with
+``force``; a read-only file never. The parsing itself lives in :mod:`usdretarget.io` (no USD there).
 
 Live Link Face take layer (defaultPrim = the SkelRoot)::
 
@@ -22,6 +25,7 @@ carry no weight samples: readers must consult ``retarget:valid`` (interpolation 
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 
 import numpy as np
@@ -30,11 +34,14 @@ from pxr import Gf, Sdf, Tf, Vt
 from usdretarget.errors import InputError
 from usdretarget.io.capture import MarkerCapture
 from usdretarget.io.llf import TIMECODE_FPS, LiveLinkTake
+from usdretarget.usd.safe_files import check_replaceable
 
-log = logging.getLogger("usdretarget.io.to_usd")
+log = logging.getLogger("usdretarget.usd.capture_layers")
 
 VALID_ATTR = "retarget:valid"
 ANGLE_NAMESPACE = "liveLinkFace"
+#: The commands whose generator stamp marks a layer an import may replace.
+IMPORTERS = ("import-llf", "import-c3d")
 
 
 def _version() -> str:
@@ -43,13 +50,22 @@ def _version() -> str:
     return __version__
 
 
+def finite_number(value, option: str, *, positive: bool = False) -> float:
+    """``value`` as a float; InputError naming ``option`` when it is NaN, infinite (or, with ``positive``, <= 0)."""
+    number = float(value)
+    if not math.isfinite(number) or (positive and number <= 0):
+        need = "a finite number > 0" if positive else "a finite number"
+        raise InputError(f"{option} must be {need} (got {value:g})")
+    return number
+
+
 def take_time_codes(take: LiveLinkTake, fps: float = 30.0, start: float = 0.0, *, snap_tolerance: float = 0.0):
     """(T,) stage time codes of a take's rows: start + times_s * fps; with snap_tolerance > 0 rounded to
     whole frames when every row is within snap_tolerance frames of one and no two rows share a frame (else exact,
-    with a log message)."""
-    if not fps > 0:
-        raise InputError(f"--fps must be > 0 (got {fps})")
-    codes = start + take.times_s * float(fps)
+    with a log message). A NaN/inf ``start`` or an ``fps`` that is not finite and > 0 -> InputError."""
+    fps = finite_number(fps, "--fps", positive=True)
+    start = finite_number(start, "--start")
+    codes = start + take.times_s * fps
     rounded = np.round(codes)
     if (
         snap_tolerance > 0
@@ -62,9 +78,18 @@ def take_time_codes(take: LiveLinkTake, fps: float = 30.0, start: float = 0.0, *
     return codes
 
 
-def save_layer_atomic(layer: Sdf.Layer, out: str | Path) -> Path:
+def is_import_layer(layer: Sdf.Layer) -> bool:
+    """True when one of usdretarget's importers wrote the layer (its generator stamp, see the module docstring)."""
+    info = layer.customLayerData.get("usdretarget")
+    generator = info.get("generator", "") if isinstance(info, dict) else ""
+    return isinstance(generator, str) and generator.startswith("usdretarget ") and \
+        generator.rsplit(" ", 1)[-1] in IMPORTERS
+
+
+def save_layer_atomic(layer: Sdf.Layer, out: str | Path, *, force: bool = False) -> Path:
     """Export ``layer`` to a temporary file beside ``out`` and rename it over ``out`` (format by suffix), through
-    :func:`usdretarget.usd.output.atomic_export`; a bad suffix or a missing folder -> InputError."""
+    :func:`usdretarget.usd.output.atomic_export`. A bad suffix, a missing folder, a read-only file at ``out``,
+    or (unless ``force``) a file there that no usdretarget importer wrote -> InputError, nothing written."""
     from usdretarget.usd.output import atomic_export
 
     out = Path(out)
@@ -72,6 +97,8 @@ def save_layer_atomic(layer: Sdf.Layer, out: str | Path) -> Path:
         raise InputError(f"{out}: output must end in .usda, .usdc or .usd")
     if not out.parent.is_dir():
         raise InputError(f"{out}: output folder {out.parent} does not exist")
+    check_replaceable(out, owned=is_import_layer, what="a layer written by a usdretarget importer", force=force,
+                      remedy="choose another --out, or pass --force to replace it")
     try:
         return atomic_export([(layer, out)])[0]
     except OSError as exc:
@@ -111,6 +138,7 @@ def live_link_take_layer(
     fps is the layer's timeCodesPerSecond (and framesPerSecond); start the time code of the first row.
     """
     codes = take_time_codes(take, fps, start, snap_tolerance=snap_tolerance)
+    fps = float(fps)
     root_name = _prim_name(name or take.source.name.split(".")[0])
     root = f"/{root_name}"
     layer = Sdf.Layer.CreateAnonymous(f"{root_name}.usda")
@@ -186,10 +214,12 @@ def write_live_link_take(
     start: float = 0.0,
     name: str | None = None,
     snap_tolerance: float = 0.0,
+    force: bool = False,
 ) -> Path:
-    """Write ``take`` as a USD layer at ``out`` (.usda/.usdc/.usd), atomically. Returns the path written."""
+    """Write ``take`` as a USD layer at ``out`` (.usda/.usdc/.usd), atomically (``force``: see
+    :func:`save_layer_atomic`). Returns the path written."""
     layer = live_link_take_layer(take, fps=fps, start=start, name=name, snap_tolerance=snap_tolerance)
-    return save_layer_atomic(layer, out)
+    return save_layer_atomic(layer, out, force=force)
 
 
 def marker_capture_layer(
@@ -211,8 +241,9 @@ def marker_capture_layer(
     unknown = [n for n in rigid_names if n not in capture.names]
     if unknown:
         raise InputError(f"{capture.source}: rigid marker(s) {', '.join(unknown)} not in the file's markers")
+    rate = finite_number(capture.rate, f"{capture.source}: capture rate", positive=True)
     frames = capture.frames.astype(np.float64)
-    times = frames if start is None else float(start) + (frames - frames[0])
+    times = frames if start is None else finite_number(start, "--start") + (frames - frames[0])
     root_name = _prim_name(name or capture.source.name.split(".")[0])
     layer = Sdf.Layer.CreateAnonymous(f"{root_name}.usda")
     with Sdf.ChangeBlock():
@@ -254,14 +285,18 @@ def marker_capture_layer(
     return layer
 
 
-def write_marker_capture(capture: MarkerCapture, out: str | Path, **kwargs) -> Path:
-    """Write ``capture`` as a USD layer at ``out`` atomically (keywords as :func:`marker_capture_layer`)."""
-    return save_layer_atomic(marker_capture_layer(capture, **kwargs), out)
+def write_marker_capture(capture: MarkerCapture, out: str | Path, *, force: bool = False, **kwargs) -> Path:
+    """Write ``capture`` as a USD layer at ``out`` atomically (keywords as :func:`marker_capture_layer`;
+    ``force``: see :func:`save_layer_atomic`)."""
+    return save_layer_atomic(marker_capture_layer(capture, **kwargs), out, force=force)
 
 
 __all__ = [
     "ANGLE_NAMESPACE",
+    "IMPORTERS",
     "VALID_ATTR",
+    "finite_number",
+    "is_import_layer",
     "live_link_take_layer",
     "marker_capture_layer",
     "save_layer_atomic",

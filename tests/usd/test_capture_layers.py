@@ -8,7 +8,7 @@ from pxr import Sdf, Usd, UsdSkel
 
 from usdretarget.errors import InputError
 from usdretarget.io.llf import ARKIT_NAMES, EXPECTED_HEADER, read_live_link_face
-from usdretarget.io.to_usd import VALID_ATTR, take_time_codes, write_live_link_take
+from usdretarget.usd.capture_layers import VALID_ATTR, take_time_codes, write_live_link_take
 
 
 def _take_file(tmp_path):
