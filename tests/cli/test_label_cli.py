@@ -69,7 +69,7 @@ def test_custom_labels_file(shot, tmp_path, capsys):
         (["add", "{shot}", "--source-time", "9", "--pose-time", "1", "--source", "/Actor/Nope"], "no prim /Actor/Nope"),
         (["add", "{shot}", "--source-time", "9", "--pose-time", "1", "--pose-anim", "/Missing"], "no prim /Missing"),
         (["add", "{shot}", "--source-time", "500", "--pose-time", "1"], "outside"),
-        (["add", "{shot}", "--source-time", "5", "--pose-time", "1"], "already labels"),
+        (["add", "{shot}", "--source-time", "5", "--pose-time", "3"], "conflicting labels: /Correspondences/Label_01 already labels"),
         (["remove", "{shot}", "Label_77"], "no label named 'Label_77'"),
         (["import", "{shot}", "{missing}"], "file not found"),
         (["list", "{missing}"], "not found"),

@@ -21,7 +21,12 @@ def register(subparsers) -> None:
             "Labels are RetargetLabel prims written to SHOT_labels.usda beside the shot (or --labels FILE); the "
             "shot's own layers are never edited. usdretarget composes that layer over the shot (strongest, as a "
             "session sublayer); to make it part of the shot for other tools, add it once as the first entry of "
-            "the shot's subLayers."
+            "the shot's subLayers. add/remove/import write only to a new file or to a labels layer usdretarget "
+            "made (stamped customLayerData usdretarget:labelsFor); any other layer (one of the shot's, the "
+            "graph, a user file, a read-only file) is refused, and so is a SHOT that usdretarget generated. "
+            "A label for a source frame that is already labelled with another pose is a conflict (exit 2, "
+            "naming both; --replace replaces the existing one); an identical label is kept once, with a warning. "
+            "Exit code 0 done, 2 bad input (nothing written)."
         ),
     )
     sub = p.add_subparsers(dest="label_command", metavar="ACTION")
@@ -62,10 +67,10 @@ def register(subparsers) -> None:
     im.set_defaults(func=run_import)
 
 
-def _editor(args):
+def _editor(args, *, writable: bool = True):
     from usdretarget.usd.labels import LabelEditor
 
-    return LabelEditor(args.shot, labels_path=args.labels)
+    return LabelEditor(args.shot, labels_path=args.labels, writable=writable)
 
 
 def run_add(args) -> int:
@@ -80,7 +85,7 @@ def run_add(args) -> int:
 
 
 def run_list(args) -> int:
-    editor = _editor(args)
+    editor = _editor(args, writable=False)
     records = editor.labels()
     if args.json:
         json.dump(

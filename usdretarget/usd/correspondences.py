@@ -132,13 +132,38 @@ def _check_time_in_range(stage, label_prim, target, prop, t, what) -> None:
         raise InputError(f"{_where(stage)}: {target.GetPath()}.{prop} (for {label_prim.GetPath()}) has no value")
 
 
+def _unique_labels(where: str, labels: list[Label]) -> list[Label]:
+    """Labels with exact duplicates (same source frame, same pose) kept once, with a warning; two labels of one
+    source frame with different poses -> InputError naming both (a frame cannot look like two poses)."""
+    first: dict[tuple[str, float], Label] = {}
+    out = []
+    for lab in labels:
+        key = (lab.source_path, round(lab.source_time, 6))
+        other = first.get(key)
+        if other is None:
+            first[key] = lab
+            out.append(lab)
+            continue
+        if other.pose_animation_path == lab.pose_animation_path and abs(other.pose_time - lab.pose_time) <= 1e-6:
+            _log.warning("%s: %s duplicates %s (%s @ %g <-> %s @ %g); counted once", where, lab.path, other.path,
+                         lab.source_path, lab.source_time, lab.pose_animation_path, lab.pose_time)
+            continue
+        raise InputError(
+            f"{where}: conflicting labels {other.path} and {lab.path}: both label {lab.source_path} at time "
+            f"{lab.source_time:g}, with different poses ({other.pose_animation_path} @ {other.pose_time:g} and "
+            f"{lab.pose_animation_path} @ {lab.pose_time:g}); remove one (usdretarget label remove)"
+        )
+    return out
+
+
 def read_correspondences(stage: Usd.Stage, path) -> Correspondences:
     """Every RetargetLabel and RetargetUnlabeledSource at or under ``path`` (composed stage).
 
     InputError (naming file and prim) for: a missing prim, relationships without exactly one existing target,
     sources that are neither Points nor SkelAnimation, a pose library that is not a SkelAnimation, unauthored
     or non-timecode times, label times outside the source's samples, start > end, negative sampleCount, and
-    labels, sources or pose libraries that resolve through a usdretarget-generated layer.
+    labels, sources or pose libraries that resolve through a usdretarget-generated layer, and two labels of one
+    source frame with different poses (exact duplicates are kept once, with a warning).
     """
     where = _where(stage)
     root = stage.GetPrimAtPath(Sdf.Path(str(path)))
@@ -185,6 +210,7 @@ def read_correspondences(stage: Usd.Stage, path) -> Correspondences:
             if count < 0:
                 raise InputError(f"{where}: {prim.GetPath()}.sampleCount must be >= 0, got {count}")
             unlabeled.append(UnlabeledSource(str(prim.GetPath()), str(source.GetPath()), kind, start, end, count))
+    labels = _unique_labels(where, labels)
     if not labels and not unlabeled:
         _log.warning("%s: no RetargetLabel or RetargetUnlabeledSource under %s", where, path)
     return Correspondences(tuple(labels), tuple(unlabeled), str(root.GetPath()), where)
