@@ -1,7 +1,9 @@
 """``usdretarget check FILE``: validate a USD file (UsdValidation + usdretarget's own checks).
 
 Prints one line per issue (``severity: path [@ time]: message [code]``). Exit code 0 when there is no
-error or warning, 1 when there is, 2 for bad input (a missing or non-USD file).
+error or warning, 1 when there is (including a sublayer, reference or payload that is missing, truncated or
+not USD: reported as ``usdretarget:UnreadableLayer`` naming the file), 2 for bad input (FILE itself missing or
+not a readable USD file).
 """
 
 from __future__ import annotations
@@ -18,7 +20,9 @@ def register(subparsers) -> None:
             "Validate FILE: every validator of pxr.UsdValidation (stage metadata, composition errors, "
             "schema type mismatches, UsdGeom/UsdSkel/UsdShade rules, ...) plus usdretarget's checks (our "
             "schema types resolve, marker sets are time-sampled Points with one point per name, no NaN or "
-            "inf, model layers read back). Exit code 0 clean, 1 errors or warnings, 2 bad input."
+            "inf, model layers read back, every sublayer/reference/payload readable). Exit code 0 clean, 1 errors "
+            "or warnings (an unreadable or truncated layer that FILE composes is an error naming that layer), "
+            "2 bad input (FILE itself missing, truncated or not USD)."
         ),
     )
     p.add_argument("file", metavar="FILE", nargs="?", help="USD file to validate")

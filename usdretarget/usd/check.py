@@ -12,6 +12,9 @@ usdretarget checks (codes ``usdretarget:*``):
   number of marker names.
 - ``NonFinite`` (error): NaN or inf in a floating-point attribute value (default or any time sample).
 - ``InvalidModel`` (error): a usdretarget model layer that does not read back.
+- ``UnreadableLayer`` (error): a sublayer, reference or payload (at any depth) that is missing, truncated or
+  not USD; the message names the file and the layer naming it. The stage checks are then skipped (USD would
+  compose the stage without that layer, so they would describe another scene).
 
 Issues are returned in a stable order (USD validators first, then ours, each by path and time).
 """
@@ -24,7 +27,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdValidation
+from pxr import Tf, Usd, UsdGeom, UsdValidation
 
 from usdretarget.errors import InputError
 from usdretarget.usd.diff import _numeric
@@ -203,11 +206,26 @@ def check_stage(stage: Usd.Stage, *, usd_validators: bool = True, skip: Iterable
 
 
 def check_file(path: str | os.PathLike, *, usd_validators: bool = True, skip: Iterable[str] = ()) -> list[Issue]:
-    """Validate a USD file (opened as a composed stage). Missing or non-USD files raise InputError."""
+    """Validate a USD file (opened as a composed stage). A missing or unreadable FILE raises InputError (exit 2);
+    an unreadable layer it composes is an ``UnreadableLayer`` issue (exit 1), with no traceback."""
+    from usdretarget.usd.layer_deps import broken_dependencies
+    from usdretarget.usd.output import open_layer
+
     path = os.fspath(path)
-    stage = open_stage(path, what="USD file")
-    issues = check_stage(stage, usd_validators=usd_validators, skip=skip)
-    issues.extend(_model_checks(path, stage))
+    open_layer(path, what="USD file")  # the FILE itself: InputError naming it
+    broken = broken_dependencies(path)
+    if broken:
+        issues = [Issue("error", "usdretarget:UnreadableLayer", b.path, f"{b.reason} (named @{b.asset}@ in {b.named_by})")
+                  for b in broken]
+        _log.debug("%s: %d unreadable layer(s); stage checks skipped", path, len(issues))
+        return issues
+    try:
+        stage = open_stage(path, what="USD file")
+        issues = check_stage(stage, usd_validators=usd_validators, skip=skip)
+        issues.extend(_model_checks(path, stage))
+    except Tf.ErrorException as exc:
+        from usdretarget.usd.output import pxr_error_text
+
+        return [Issue("error", "usdretarget:UnreadableLayer", "/", f"{path}: {pxr_error_text(exc)}")]
     _log.debug("%s: %d issues", path, len(issues))
     return issues
-

@@ -36,7 +36,14 @@ from pathlib import Path
 from pxr import Sdf, Tf, Usd, Vt
 
 from usdretarget.errors import InputError
-from usdretarget.usd.safe_files import check_replaceable, layer_file_state, pid_alive, remove_stale_temps, temp_name
+from usdretarget.usd.safe_files import (
+    check_replaceable,
+    layer_file_state,
+    pid_alive,
+    pxr_message,
+    remove_stale_temps,
+    temp_name,
+)
 
 __all__ = [
     "GENERATED_KEY",
@@ -86,10 +93,8 @@ ROOT_SUFFIX = "_retargeted.usda"
 
 # ----------------------------------------------------------------------------------------------- files
 def pxr_error_text(exc: BaseException) -> str:
-    """The human part of a ``Tf.ErrorException`` (the quoted messages, without C++ function names)."""
-    text = str(exc).strip()
-    found = re.findall(r" : '(.*?)'\s*(?=\n|$)", text, flags=re.S)
-    return "; ".join(m.strip() for m in found) if found else text
+    """The human part of a ``Tf.ErrorException`` (:func:`usdretarget.usd.safe_files.pxr_message`)."""
+    return pxr_message(exc)
 
 
 def open_layer(path: str | os.PathLike, *, what: str = "USD layer", fresh: bool = True) -> Sdf.Layer:

@@ -37,6 +37,7 @@ __all__ = [
     "is_read_only",
     "layer_file_state",
     "pid_alive",
+    "pxr_message",
     "remove_stale_temps",
     "temp_name",
 ]
@@ -57,9 +58,13 @@ class LayerFileState:
     layer: Sdf.Layer | None = None
 
 
-def _pxr_text(exc: BaseException) -> str:
-    found = re.findall(r" : '(.*?)'\s*(?=\n|$)", str(exc).strip(), flags=re.S)
-    return "; ".join(m.strip() for m in found) if found else str(exc).strip()
+def pxr_message(exc: BaseException) -> str:
+    """The human part of a ``Tf.ErrorException``: the quoted messages without C++ function names, and a text
+    parser's "parse error matching <grammar rule> at ..." shortened to "parse error" (file:line:col kept)."""
+    text = str(exc).strip()
+    found = re.findall(r" : '(.*?)'\s*(?=\n|$)", text, flags=re.S)
+    text = "; ".join(m.strip() for m in found) if found else text
+    return re.sub(r"parse error matching .*? at '[^']*'", "parse error", text, flags=re.S)
 
 
 def layer_file_state(path: str | os.PathLike) -> LayerFileState:
@@ -74,7 +79,7 @@ def layer_file_state(path: str | os.PathLike) -> LayerFileState:
     try:
         layer = Sdf.Layer.OpenAsAnonymous(str(path))
     except Tf.ErrorException as exc:
-        text = _pxr_text(exc)
+        text = pxr_message(exc)
         hint = "truncated or corrupt" if re.search(r"truncat|too small|parse error", text, re.I) else \
             "corrupt or not a USD layer"
         return LayerFileState(path, "unreadable", f"{hint}: {text}")
