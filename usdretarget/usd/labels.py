@@ -500,7 +500,8 @@ class LabelEditor:
         snapshot = Sdf.Layer.CreateAnonymous("labels_backup.usda")
         snapshot.TransferContent(self.layer)
         added: list[str] = []
-        seen: dict[tuple[str, float], tuple[int, str, float, str]] = {}
+        seen: dict[tuple[str, float], tuple[int, str, float]] = {}
+        before = {r.path for r in self._composed_labels()}
         try:
             for lineno, row in enumerate(rows[1:], start=2):
                 if len(row) != len(header):
@@ -512,35 +513,40 @@ class LabelEditor:
                     raise InputError(f"{csv_path}: line {lineno}: source_time and pose_time must be numbers") from None
                 if not (np.isfinite(st) and np.isfinite(pt)):
                     raise InputError(f"{csv_path}: line {lineno}: times must be finite")
+                if self._import_conflict(csv_path, lineno, rec, st, pt, seen):
+                    continue  # the same pair twice in the file: kept once
                 try:
                     path = self.add(st, pt, source=rec.get("source") or None,
                                     pose_animation=rec.get("pose_anim") or None, name=rec.get("name") or None,
                                     scope=scope, replace=replace)
                 except InputError as exc:
                     raise InputError(f"{csv_path}: line {lineno}: {exc}") from None
-                self._check_import_conflict(csv_path, lineno, path, seen)
-                if path not in added:
+                if path not in added and path not in before:
                     added.append(path)
         except InputError:
             self.layer.TransferContent(snapshot)
             raise
         return added
 
-    def _check_import_conflict(self, csv_path: Path, lineno: int, path: str, seen: dict) -> None:
+    def _import_conflict(self, csv_path: Path, lineno: int, rec: dict, st: float, pt: float, seen: dict) -> bool:
         """Two rows of one file labelling the same source frame with different poses -> InputError naming both
-        lines (``--replace`` replaces labels already in the shot, never a row of the same file)."""
-        rec = next(r for r in self._composed_labels() if r.path == path)
-        key = (rec.source, round(rec.source_time, 6))
-        if key in seen:
-            first_line, pose, pose_time, first_path = seen[key]
-            if pose != rec.pose_animation or abs(pose_time - rec.pose_time) > 1e-6:
-                raise InputError(
-                    f"{csv_path}: conflicting labels: line {first_line} ({first_path}) pairs {rec.source} @ "
-                    f"{rec.source_time:g} with {pose} @ {pose_time:g}, line {lineno} ({path}) with "
-                    f"{rec.pose_animation} @ {rec.pose_time:g}"
-                )
-            return
-        seen[key] = (lineno, rec.pose_animation, rec.pose_time, path)
+        lines (``--replace`` replaces labels already in the shot, never a row of the same file). Returns True
+        for a row repeating an earlier row exactly (logged; the caller skips it)."""
+        source = rec.get("source") or self._default_target("source")
+        pose = rec.get("pose_anim") or self._default_target("pose_animation")
+        key = (source, round(st, 6))
+        if key not in seen:
+            seen[key] = (lineno, pose, pt)
+            return False
+        first_line, first_pose, first_pt = seen[key]
+        if first_pose == pose and abs(first_pt - pt) <= 1e-6:
+            log.warning("%s: line %d repeats line %d (%s @ %g <-> %s @ %g); kept once", csv_path, lineno,
+                        first_line, source, st, pose, pt)
+            return True
+        raise InputError(
+            f"{csv_path}: conflicting labels: line {first_line} pairs {source} @ {st:g} with {first_pose} @ "
+            f"{first_pt:g}, line {lineno} with {pose} @ {pt:g}"
+        )
 
     def save(self) -> Path | None:
         """Write the labels layer atomically (only when something changed). Returns its path or None."""
