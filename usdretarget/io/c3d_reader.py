@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from usdretarget.errors import InputError
-from usdretarget.io.capture import MarkerCapture, check_names, meters_per_unit
+from usdretarget.io.capture import MarkerCapture, capture_from_points, check_names
 
 log = logging.getLogger("usdretarget.io.c3d_reader")
 
@@ -40,6 +40,68 @@ def c3d_available() -> bool:
     return True
 
 
+def _read_header(path: Path, reader) -> dict:
+    """What the C3D header and POINT group say: points, first frame, frame count, rate, labels, units, screen."""
+    try:
+        point_group = reader.get("POINT")
+        units_param = point_group.get("UNITS") if point_group is not None else None
+        n_points = int(reader.point_used)
+        info = {
+            "points": n_points,
+            "first": int(reader.first_frame),
+            "expected": int(reader.frame_count),
+            "rate": float(reader.point_rate),
+            "labels": list(reader.point_labels) if n_points else [],
+            "units": units_param.string_value.strip() if units_param is not None else "",
+            "screen": reader.get_screen_axis(),
+        }
+    except Exception as exc:  # the library raises assorted errors on foreign bytes
+        raise InputError(f"{path}: not a C3D file ({type(exc).__name__}: {exc})") from None
+    if info["points"] <= 0:
+        raise InputError(f"{path}: the C3D file holds no 3D points (POINT:USED is {info['points']})")
+    if not (np.isfinite(info["rate"]) and info["rate"] > 0):
+        raise InputError(f"{path}: POINT:RATE is {info['rate']:g}; expected a finite capture rate > 0")
+    return info
+
+
+def _read_frames(path: Path, reader, first: int) -> tuple[list[int], list[np.ndarray]]:
+    """Frame numbers and (M, 5) point rows (x y z residual cameras) of every frame the file holds."""
+    frames: list[int] = []
+    points: list[np.ndarray] = []
+    try:
+        for frame_no, pts, _analog in reader.read_frames(copy=True):
+            frames.append(int(frame_no))
+            points.append(np.asarray(pts, dtype=np.float64))
+    except Exception as exc:
+        frame = frames[-1] + 1 if frames else first
+        raise InputError(f"{path}: frame {frame}: cannot read point data ({type(exc).__name__}: {exc})") from None
+    return frames, points
+
+
+def _check_complete(path: Path, caught, got: int, first: int, expected: int) -> None:
+    """A data section that ends early (the library warns "end of file") -> InputError; other warnings logged."""
+    for warning in caught:
+        text = str(warning.message)
+        if "end of file" in text.lower():
+            raise InputError(f"{path}: truncated: data ends at frame {first + got} ({got} of {expected} frames read)")
+        if "no analog data" not in text.lower():
+            log.debug("%s: c3d: %s", path, " ".join(text.split()))
+    if got < expected:
+        raise InputError(f"{path}: truncated: {got} of {expected} frames read")
+
+
+def _marker_names(path: Path, labels: list, n_points: int) -> tuple[str, ...]:
+    """Point labels, unnamed points named ``marker<N>`` (with a warning), checked for duplicates."""
+    names = [str(label).strip() for label in labels[:n_points]]
+    names += [""] * (n_points - len(names))
+    unnamed = [i for i, n in enumerate(names) if not n]
+    for i in unnamed:
+        names[i] = f"marker{i + 1}"
+    if unnamed:
+        log.warning("%s: %d point(s) have no label; named marker<N>", path, len(unnamed))
+    return check_names(names, path)
+
+
 def read_c3d(path: str | Path, *, zeros_are_gaps: bool = True) -> MarkerCapture:
     """Read the 3D points of a C3D file into a MarkerCapture (analog channels are ignored).
 
@@ -56,78 +118,26 @@ def read_c3d(path: str | Path, *, zeros_are_gaps: bool = True) -> MarkerCapture:
         warnings.simplefilter("always")
         try:
             reader = c3d.Reader(handle)
-            n_points = int(reader.point_used)
-            first = int(reader.first_frame)
-            expected = int(reader.frame_count)
-            rate = float(reader.point_rate)
-            labels = list(reader.point_labels) if n_points else []
-            point_group = reader.get("POINT")
-            units_param = point_group.get("UNITS") if point_group is not None else None
-            units = units_param.string_value.strip() if units_param is not None else ""
-            screen = reader.get_screen_axis()
-        except InputError:
-            raise
         except Exception as exc:  # the library raises assorted errors on foreign bytes
             raise InputError(f"{path}: not a C3D file ({type(exc).__name__}: {exc})") from None
-        if n_points <= 0:
-            raise InputError(f"{path}: the C3D file holds no 3D points (POINT:USED is {n_points})")
-        if not rate > 0:
-            raise InputError(f"{path}: POINT:RATE is {rate:g}; expected a capture rate > 0")
-        frames: list[int] = []
-        points: list[np.ndarray] = []
-        try:
-            for frame_no, pts, _analog in reader.read_frames(copy=True):
-                frames.append(int(frame_no))
-                points.append(np.asarray(pts, dtype=np.float64))
-        except Exception as exc:
-            frame = frames[-1] + 1 if frames else first
-            raise InputError(f"{path}: frame {frame}: cannot read point data ({type(exc).__name__}: {exc})") from None
-    for warning in caught:
-        text = str(warning.message)
-        if "end of file" in text.lower():
-            got = len(frames)
-            raise InputError(
-                f"{path}: truncated: data ends at frame {first + got} ({got} of {expected} frames read)"
-            )
-        if "no analog data" not in text.lower():
-            log.debug("%s: c3d: %s", path, " ".join(text.split()))
-    if len(frames) < expected:
-        raise InputError(f"{path}: truncated: {len(frames)} of {expected} frames read")
+        info = _read_header(path, reader)
+        frames, points = _read_frames(path, reader, info["first"])
+    _check_complete(path, caught, len(frames), info["first"], info["expected"])
+    units = info["units"]
     if not units:
         log.warning("%s: no POINT:UNITS; assuming mm (the C3D default)", path)
         units = "mm"
-    mpu = meters_per_unit(units, source=path)
-
-    names = [str(label).strip() for label in labels[:n_points]]
-    names += [""] * (n_points - len(names))
-    unnamed = [i for i, n in enumerate(names) if not n]
-    for i in unnamed:
-        names[i] = f"marker{i + 1}"
-    if unnamed:
-        log.warning("%s: %d point(s) have no label; named marker<N>", path, len(unnamed))
-    names = check_names(names, path)
+    names = _marker_names(path, info["labels"], info["points"])
     up_axis = None
-    if screen:
-        vertical = str(screen[1]).strip().upper().lstrip("+-")
+    if info["screen"]:
+        vertical = str(info["screen"][1]).strip().upper().lstrip("+-")
         up_axis = vertical if vertical in ("Y", "Z") else None
-
     data = np.stack(points)  # (T, M, 5): x y z residual cameras
     xyz = data[:, :, :3]
-    valid = (data[:, :, 3] >= 0) & np.all(np.isfinite(xyz), axis=2)
+    valid = data[:, :, 3] >= 0
     if zeros_are_gaps:
         valid &= np.any(xyz != 0.0, axis=2)
-    xyz = np.where(valid[:, :, None], xyz, 0.0)
-    return MarkerCapture(
-        names=names,
-        points=xyz,
-        valid=valid,
-        frames=np.asarray(frames, dtype=np.int64),
-        rate=rate,
-        units=units,
-        meters_per_unit=mpu,
-        source=path,
-        up_axis=up_axis,
-    )
+    return capture_from_points(names, xyz, frames, info["rate"], units, path, valid=valid, up_axis=up_axis)
 
 
 def write_c3d(path: str | Path, capture: MarkerCapture) -> None:

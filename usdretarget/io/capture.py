@@ -81,4 +81,27 @@ def check_names(names, source) -> tuple[str, ...]:
     return out
 
 
-__all__ = ["METERS_PER_UNIT", "MarkerCapture", "check_names", "meters_per_unit"]
+def capture_from_points(names, points, frames, rate: float, units: str, source: Path, *, valid=None,
+                        up_axis: str | None = None, where: str | None = None) -> MarkerCapture:
+    """The MarkerCapture of points read by a reader (the part every reader shares).
+
+    points (T, M, 3) in the file's units, NaN (or any non-finite value) in gaps; ``valid`` (T, M) bool, when
+    given, marks further gaps (C3D residuals); gap entries are set to 0. frames (T,) int; rate in Hz (finite,
+    > 0, else InputError naming ``where``, default the file); units a length unit of :data:`METERS_PER_UNIT`.
+    """
+    where = where or str(source)
+    rate = float(rate)
+    if not np.isfinite(rate) or rate <= 0:
+        raise InputError(f"{where}: capture rate must be a finite number > 0 (got {rate:g})")
+    mpu = meters_per_unit(units, source=where)
+    points = np.array(points, dtype=np.float64)
+    finite = np.all(np.isfinite(points), axis=2)
+    valid = finite if valid is None else finite & np.asarray(valid, bool)
+    points[~valid] = 0.0
+    return MarkerCapture(
+        names=tuple(names), points=points, valid=valid, frames=np.asarray(frames, dtype=np.int64), rate=rate,
+        units=units.strip(), meters_per_unit=mpu, source=Path(source), up_axis=up_axis,
+    )
+
+
+__all__ = ["METERS_PER_UNIT", "MarkerCapture", "capture_from_points", "check_names", "meters_per_unit"]

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from usdretarget.errors import InputError
-from usdretarget.io.textfile import read_text_file
+from usdretarget.io.textfile import field_count_error, read_text_file
 
 log = logging.getLogger("usdretarget.io.llf")
 
@@ -145,6 +145,55 @@ def _check_header(path: Path, header: list[str]) -> list[int]:
     return [seen[n] for n in EXPECTED_HEADER]
 
 
+def _parse_rows(path: Path, rows: list[str], order: list[int]):
+    """``(values (T, 62) BlendShapeCount + 52 curves + 9 angles, valid (T,), stamps (T,) s since midnight,
+    timecodes)`` of the data rows (line 2 on); rows without tracking are valid False with values 0."""
+    n = len(rows)
+    values = np.zeros((n, N_COLUMNS - 1), dtype=np.float64)
+    valid = np.ones(n, dtype=bool)
+    stamps = np.empty(n, dtype=np.float64)
+    timecodes: list[str] = []
+    value_cols = order[1:]
+    for r, line in enumerate(rows):
+        lineno = r + 2
+        fields = line.split(",")
+        try:
+            stamps[r] = timecode_seconds(fields[0])
+        except ValueError as exc:
+            raise InputError(f"{path}: line {lineno}: {exc}") from None
+        timecodes.append(fields[0].strip())
+        if len(fields) == 2 and fields[1].strip() in ("0", "0.0"):
+            valid[r] = False  # tracking lost: the app writes only the timecode and a zero count
+            continue
+        if len(fields) != N_COLUMNS:
+            raise field_count_error(path, lineno, len(fields), N_COLUMNS)
+        try:
+            row = np.array([fields[c] for c in value_cols], dtype=np.float64)
+        except ValueError:
+            bad = next((c for c in value_cols if not _is_float(fields[c])), value_cols[0])
+            raise InputError(
+                f"{path}: line {lineno}: column {EXPECTED_HEADER[bad]!r}: {fields[bad].strip()!r} is not a number"
+            ) from None
+        if not np.all(np.isfinite(row)) or row[0] == 0:
+            valid[r] = False
+            continue
+        values[r] = row
+    return values, valid, stamps, timecodes
+
+
+def _continuous_times(path: Path, stamps: np.ndarray, timecodes: list[str]) -> np.ndarray:
+    """Timecode seconds continued across midnight; times that do not increase -> InputError naming the line."""
+    stamps = stamps.copy()
+    stamps[1:] += 86400.0 * np.cumsum(np.diff(stamps) < -43200.0)
+    bad = np.flatnonzero(np.diff(stamps) <= 0)
+    if bad.size:
+        r = int(bad[0]) + 1
+        raise InputError(
+            f"{path}: line {r + 2}: timecode {timecodes[r]} does not follow {timecodes[r - 1]} (times must increase)"
+        )
+    return stamps
+
+
 def read_live_link_face(path: str | Path) -> LiveLinkTake:
     """Read a Live Link Face CSV export (plain or gzipped, detected from the content) into a LiveLinkTake.
 
@@ -162,55 +211,13 @@ def read_live_link_face(path: str | Path) -> LiveLinkTake:
     if lines[0].startswith("Timecode;") and "," not in lines[0]:
         raise InputError(f"{path}: line 1: semicolon-separated; the Live Link Face CSV uses commas")
     order = _check_header(path, lines[0].split(","))
-    rows = lines[1:]
-    if not rows:
+    if len(lines) < 2:
         raise InputError(f"{path}: no data rows after the header")
-
-    n = len(rows)
-    values = np.zeros((n, N_COLUMNS - 1), dtype=np.float64)  # BlendShapeCount, 52 curves, 9 angles
-    valid = np.ones(n, dtype=bool)
-    stamps = np.empty(n, dtype=np.float64)
-    timecodes: list[str] = []
-    value_cols = order[1:]
-    for r, line in enumerate(rows):
-        lineno = r + 2
-        fields = line.split(",")
-        try:
-            stamps[r] = timecode_seconds(fields[0])
-        except ValueError as exc:
-            raise InputError(f"{path}: line {lineno}: {exc}") from None
-        timecodes.append(fields[0].strip())
-        if len(fields) == 2 and fields[1].strip() in ("0", "0.0"):
-            valid[r] = False  # tracking lost: the app writes only the timecode and a zero count
-            continue
-        if len(fields) != N_COLUMNS:
-            what = "truncated row" if len(fields) < N_COLUMNS else "too many fields"
-            raise InputError(f"{path}: line {lineno}: {what}: {len(fields)} fields, expected {N_COLUMNS}")
-        try:
-            row = np.array([fields[c] for c in value_cols], dtype=np.float64)
-        except ValueError:
-            bad = next(c for c in value_cols if not _is_float(fields[c]))
-            raise InputError(
-                f"{path}: line {lineno}: column {EXPECTED_HEADER[bad]!r}: {fields[bad].strip()!r} is not a number"
-            ) from None
-        if not np.all(np.isfinite(row)) or row[0] == 0:
-            valid[r] = False
-            continue
-        values[r] = row
-
-    # continue across midnight, then require strictly increasing times
-    steps = np.diff(stamps)
-    stamps[1:] += 86400.0 * np.cumsum(steps < -43200.0)
-    steps = np.diff(stamps)
-    bad = np.flatnonzero(steps <= 0)
-    if bad.size:
-        r = int(bad[0]) + 1
-        raise InputError(
-            f"{path}: line {r + 2}: timecode {timecodes[r]} does not follow {timecodes[r - 1]} (times must increase)"
-        )
-    n_invalid = int(n - valid.sum())
+    values, valid, stamps, timecodes = _parse_rows(path, lines[1:], order)
+    stamps = _continuous_times(path, stamps, timecodes)
+    n_invalid = int(valid.size - valid.sum())
     if n_invalid:
-        log.info("%s: %d of %d rows have no tracking (flagged invalid)", path, n_invalid, n)
+        log.info("%s: %d of %d rows have no tracking (flagged invalid)", path, n_invalid, valid.size)
     return LiveLinkTake(
         times_s=stamps - stamps[0],
         start_timecode=timecodes[0],

@@ -24,23 +24,14 @@ from pathlib import Path
 import numpy as np
 
 from usdretarget.errors import InputError
-from usdretarget.io.textfile import read_text_file
-from usdretarget.io.capture import MarkerCapture, check_names, meters_per_unit
+from usdretarget.io.capture import MarkerCapture, capture_from_points, check_names, meters_per_unit
+from usdretarget.io.textfile import check_consecutive, field_count_error, parse_number, read_text_file
 
 _COLUMN = re.compile(r"^(?P<name>.+?)[._: ](?P<axis>[xyzXYZ])$")
 
 
-def read_marker_csv(path: str | Path, *, units: str, rate: float | None = None) -> MarkerCapture:
-    """Read a wide marker CSV (plain or gzipped) into a MarkerCapture; bad input -> InputError naming file/line."""
-    path = Path(path)
-    mpu = meters_per_unit(units, source=path)
-    text = read_text_file(path, "a marker CSV")
-    rows = [r for r in csv.reader(text.splitlines())]
-    numbered = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
-    if not numbered:
-        raise InputError(f"{path}: empty file (expected a header frame,time,<marker>.x,<marker>.y,<marker>.z,...)")
-    _, header = numbered[0]
-    header = [h.strip() for h in header]
+def _parse_header(path: Path, header: list[str]) -> tuple[int | None, int | None, list[str], list[int]]:
+    """``(frame column, time column, marker names, marker value columns)`` of the header row (line 1)."""
     frame_col = time_col = None
     markers: list[str] = []
     cols: list[int] = []
@@ -67,26 +58,22 @@ def read_marker_csv(path: str | Path, *, units: str, rate: float | None = None) 
         raise InputError(f"{path}: line 1: no marker columns (<marker>.x, <marker>.y, <marker>.z)")
     if len(cols) % 3:
         raise InputError(f"{path}: line 1: marker {markers[-1]!r} lacks its y/z columns")
-    names = check_names(markers, path)
-    body = numbered[1:]
-    if not body:
-        raise InputError(f"{path}: no frames after the header")
-    width = len(header)
-    T, M = len(body), len(names)
-    data = np.full((T, 3 * M), np.nan)
+    return frame_col, time_col, markers, cols
+
+
+def _parse_body(path: Path, header: list[str], body, cols: list[int], frame_col, time_col):
+    """``(values (T, len(cols)) NaN in gaps, frames (T,) int, times (T,) seconds or NaN)`` of the data rows."""
+    width, T = len(header), len(body)
+    data = np.full((T, len(cols)), np.nan)
     frames = np.arange(1, T + 1, dtype=np.int64)
     times = np.full(T, np.nan)
     for r, (lineno, row) in enumerate(body):
         if len(row) != width:
-            what = "truncated row" if len(row) < width else "too many fields"
-            raise InputError(f"{path}: line {lineno}: {what}: {len(row)} fields, expected {width}")
+            raise field_count_error(path, lineno, len(row), width)
         for k, j in enumerate(cols):
             f = row[j].strip()
             if f:
-                try:
-                    data[r, k] = float(f)
-                except ValueError:
-                    raise InputError(f"{path}: line {lineno}: column {header[j]!r}: {f!r} is not a number") from None
+                data[r, k] = parse_number(f, path, lineno, f"column {header[j]!r}")
         try:
             if frame_col is not None:
                 frames[r] = int(float(row[frame_col]))
@@ -94,25 +81,40 @@ def read_marker_csv(path: str | Path, *, units: str, rate: float | None = None) 
                 times[r] = float(row[time_col])
         except ValueError:
             raise InputError(f"{path}: line {lineno}: frame and time must be numbers") from None
+    return data, frames, times
+
+
+def _rate_from_times(path: Path, body, times: np.ndarray) -> float:
+    """Capture rate (Hz) from the median step of the time column; times must increase."""
+    steps = np.diff(times)
+    if not np.all(np.isfinite(steps)) or np.any(steps <= 0):
+        lineno = body[int(np.argmax(~(np.isfinite(steps) & (steps > 0)))) + 1][0]
+        raise InputError(f"{path}: line {lineno}: times must increase")
+    return float(1.0 / np.median(steps))
+
+
+def read_marker_csv(path: str | Path, *, units: str, rate: float | None = None) -> MarkerCapture:
+    """Read a wide marker CSV (plain or gzipped) into a MarkerCapture; bad input -> InputError naming file/line."""
+    path = Path(path)
+    meters_per_unit(units, source=path)
+    text = read_text_file(path, "a marker CSV")
+    numbered = [(i + 1, r) for i, r in enumerate(csv.reader(text.splitlines())) if any(c.strip() for c in r)]
+    if not numbered:
+        raise InputError(f"{path}: empty file (expected a header frame,time,<marker>.x,<marker>.y,<marker>.z,...)")
+    header = [h.strip() for h in numbered[0][1]]
+    frame_col, time_col, markers, cols = _parse_header(path, header)
+    names = check_names(markers, path)
+    body = numbered[1:]
+    if not body:
+        raise InputError(f"{path}: no frames after the header")
+    data, frames, times = _parse_body(path, header, body, cols, frame_col, time_col)
     if frame_col is not None:
-        bad = np.flatnonzero(np.diff(frames) != 1)
-        if bad.size:
-            lineno = body[int(bad[0]) + 1][0]
-            raise InputError(f"{path}: line {lineno}: frame {frames[bad[0] + 1]} does not follow frame {frames[bad[0]]}")
+        check_consecutive(frames, [lineno for lineno, _ in body], path)
     if rate is None:
-        if time_col is None or T < 2:
+        if time_col is None or len(body) < 2:
             raise InputError(f"{path}: no time column to take the capture rate from; give the rate (--rate)")
-        steps = np.diff(times)
-        if not np.all(np.isfinite(steps)) or np.any(steps <= 0):
-            lineno = body[int(np.argmax(~(np.isfinite(steps) & (steps > 0)))) + 1][0]
-            raise InputError(f"{path}: line {lineno}: times must increase")
-        rate = float(1.0 / np.median(steps))
-    if not rate > 0:
-        raise InputError(f"{path}: capture rate must be > 0 (got {rate})")
-    pts = data.reshape(T, M, 3)
-    valid = np.all(np.isfinite(pts), axis=2)
-    pts[~valid] = 0.0
-    return MarkerCapture(names, pts, valid, frames, float(rate), units.strip(), mpu, path)
+        rate = _rate_from_times(path, body, times)
+    return capture_from_points(names, data.reshape(len(body), len(names), 3), frames, rate, units, path)
 
 
 __all__ = ["read_marker_csv"]

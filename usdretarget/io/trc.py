@@ -21,14 +21,70 @@ from pathlib import Path
 import numpy as np
 
 from usdretarget.errors import InputError
-from usdretarget.io.textfile import read_text_file
-from usdretarget.io.capture import MarkerCapture, check_names, meters_per_unit
+from usdretarget.io.capture import MarkerCapture, capture_from_points, check_names, meters_per_unit
+from usdretarget.io.textfile import check_consecutive, parse_number, read_text_file
 
 log = logging.getLogger("usdretarget.io.trc")
 
 
 def _split(line: str) -> list[str]:
     return line.rstrip("\r\n").split("\t") if "\t" in line else line.split()
+
+
+def _read_header(path: Path, lines: list[str]) -> tuple[float, int, tuple[str, ...], str]:
+    """``(DataRate, NumFrames, marker names, Units)`` from the header lines 1-4 (checked)."""
+    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
+        raise InputError(f"{path}: line 1: not a TRC file (expected 'PathFileType')")
+    header = dict(zip((k.strip() for k in _split(lines[1])), (v.strip() for v in _split(lines[2]))))
+    for key in ("DataRate", "NumFrames", "NumMarkers", "Units"):
+        if key not in header:
+            raise InputError(f"{path}: line 2: TRC header has no {key!r} column")
+    try:
+        rate = float(header["DataRate"])
+        n_frames = int(float(header["NumFrames"]))
+        n_markers = int(float(header["NumMarkers"]))
+    except ValueError:
+        raise InputError(f"{path}: line 3: DataRate, NumFrames and NumMarkers must be numbers") from None
+    if not (np.isfinite(rate) and rate > 0) or n_markers <= 0:
+        raise InputError(f"{path}: line 3: DataRate must be a finite number > 0 and NumMarkers > 0")
+    units = header["Units"]
+    meters_per_unit(units, source=f"{path}: line 3")
+    name_fields = _split(lines[3])
+    if not name_fields or name_fields[0].strip().lower() not in ("frame#", "frame"):
+        raise InputError(f"{path}: line 4: expected the 'Frame#  Time  <marker names>' row")
+    names = [f for f in (s.strip() for s in name_fields[2:]) if f]
+    if len(names) != n_markers:
+        raise InputError(f"{path}: line 4: {len(names)} marker names but NumMarkers is {n_markers}")
+    return rate, n_frames, check_names(names, path), units
+
+
+def _read_rows(path: Path, text: str, lines: list[str], names: tuple[str, ...]):
+    """``(frames (T,) int, values (T, M, 3) NaN in gaps)`` of the data rows (from line 6)."""
+    width = 2 + 3 * len(names)
+    last = max(i for i, line in enumerate(lines) if line.strip())
+    if last >= 5 and not text.endswith(("\n", "\r")) and len(_split(lines[last])) < width:
+        raise InputError(f"{path}: line {last + 1}: truncated file (the last row ends mid-row)")
+    frames: list[int] = []
+    linenos: list[int] = []
+    rows: list[np.ndarray] = []
+    for i in range(5, len(lines)):
+        if not lines[i].strip():
+            continue
+        fields = _split(lines[i])
+        if len(fields) > width and any(f.strip() for f in fields[width:]):
+            raise InputError(f"{path}: line {i + 1}: {len(fields)} fields, expected at most {width}")
+        frame = int(parse_number(fields[0], path, i + 1, "frame number"))
+        vals = np.full(3 * len(names), np.nan)
+        for j, f in enumerate(fields[2:width]):
+            if f.strip():
+                vals[j] = parse_number(f, path, i + 1, f"marker {names[j // 3]!r} {'XYZ'[j % 3]}")
+        frames.append(frame)
+        linenos.append(i + 1)
+        rows.append(vals)
+        check_consecutive(frames[-2:], linenos[-2:], path)
+    if not rows:
+        raise InputError(f"{path}: no frames after the header")
+    return np.asarray(frames, dtype=np.int64), np.asarray(rows).reshape(len(rows), len(names), 3)
 
 
 def read_trc(path: str | Path) -> MarkerCapture:
@@ -43,85 +99,13 @@ def read_trc(path: str | Path) -> MarkerCapture:
     lines = text.splitlines()
     if not any(line.strip() for line in lines):
         raise InputError(f"{path}: empty file (expected a TRC header)")
-    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
-        raise InputError(f"{path}: line 1: not a TRC file (expected 'PathFileType')")
-
-    keys = [k.strip() for k in _split(lines[1])]
-    vals = [v.strip() for v in _split(lines[2])]
-    header = dict(zip(keys, vals))
-    for key in ("DataRate", "NumFrames", "NumMarkers", "Units"):
-        if key not in header:
-            raise InputError(f"{path}: line 2: TRC header has no {key!r} column")
-    try:
-        rate = float(header["DataRate"])
-        n_frames = int(float(header["NumFrames"]))
-        n_markers = int(float(header["NumMarkers"]))
-    except ValueError:
-        raise InputError(f"{path}: line 3: DataRate, NumFrames and NumMarkers must be numbers") from None
-    if not rate > 0 or n_markers <= 0:
-        raise InputError(f"{path}: line 3: DataRate must be > 0 and NumMarkers > 0")
-    units = header["Units"]
-    mpu = meters_per_unit(units, source=f"{path}: line 3")
-
-    name_fields = _split(lines[3])
-    if not name_fields or name_fields[0].strip().lower() not in ("frame#", "frame"):
-        raise InputError(f"{path}: line 4: expected the 'Frame#  Time  <marker names>' row")
-    names = [f for f in (s.strip() for s in name_fields[2:]) if f]
-    if len(names) != n_markers:
-        raise InputError(f"{path}: line 4: {len(names)} marker names but NumMarkers is {n_markers}")
-    names = check_names(names, path)
-
-    width = 2 + 3 * n_markers
-    last = max(i for i, line in enumerate(lines) if line.strip())
-    if last >= 5 and not text.endswith(("\n", "\r")) and len(_split(lines[last])) < width:
-        raise InputError(f"{path}: line {last + 1}: truncated file (the last row ends mid-row)")
-    frames: list[int] = []
-    rows: list[np.ndarray] = []
-    for i in range(5, len(lines)):
-        line = lines[i]
-        if not line.strip():
-            continue
-        fields = _split(line)
-        if len(fields) > width and any(f.strip() for f in fields[width:]):
-            raise InputError(f"{path}: line {i + 1}: {len(fields)} fields, expected at most {width}")
-        try:
-            frame = int(float(fields[0]))
-        except ValueError:
-            raise InputError(f"{path}: line {i + 1}: frame number {fields[0]!r} is not a number") from None
-        vals = np.full(3 * n_markers, np.nan)
-        for j, f in enumerate(fields[2:width]):
-            f = f.strip()
-            if f:
-                try:
-                    vals[j] = float(f)
-                except ValueError:
-                    raise InputError(
-                        f"{path}: line {i + 1}: marker {names[j // 3]!r} {'XYZ'[j % 3]}: {f!r} is not a number"
-                    ) from None
-        if frames and frame != frames[-1] + 1:
-            raise InputError(f"{path}: line {i + 1}: frame {frame} does not follow frame {frames[-1]}")
-        frames.append(frame)
-        rows.append(vals)
-    if not rows:
-        raise InputError(f"{path}: no frames after the header")
-    if len(rows) < n_frames:
-        raise InputError(f"{path}: truncated: {len(rows)} frames but NumFrames is {n_frames}")
-    if len(rows) > n_frames:
-        log.warning("%s: %d frames but NumFrames is %d; reading all", path, len(rows), n_frames)
-
-    data = np.asarray(rows).reshape(len(rows), n_markers, 3)
-    valid = np.all(np.isfinite(data), axis=2)
-    data[~valid] = 0.0
-    return MarkerCapture(
-        names=names,
-        points=data,
-        valid=valid,
-        frames=np.asarray(frames, dtype=np.int64),
-        rate=rate,
-        units=units,
-        meters_per_unit=mpu,
-        source=path,
-    )
+    rate, n_frames, names, units = _read_header(path, lines)
+    frames, data = _read_rows(path, text, lines, names)
+    if len(frames) < n_frames:
+        raise InputError(f"{path}: truncated: {len(frames)} frames but NumFrames is {n_frames}")
+    if len(frames) > n_frames:
+        log.warning("%s: %d frames but NumFrames is %d; reading all", path, len(frames), n_frames)
+    return capture_from_points(names, data, frames, rate, units, path)
 
 
 def write_trc(path: str | Path, capture: MarkerCapture) -> None:

@@ -125,6 +125,62 @@ def _attr(prim: Sdf.PrimSpec, name: str, type_name, *, uniform=False, custom=Fal
     return attr
 
 
+def _take_metadata(layer: Sdf.Layer, take: LiveLinkTake, root_name: str, codes: np.ndarray, fps: float,
+                   n_invalid: int) -> None:
+    """Layer metadata of a take layer: time range and rate, units, documentation, provenance stamp."""
+    layer.defaultPrim = root_name
+    layer.timeCodesPerSecond = fps
+    layer.framesPerSecond = fps
+    layer.startTimeCode = float(codes[0])
+    layer.endTimeCode = float(codes[-1])
+    layer.documentation = f"Live Link Face take {take.source.name} imported by usdretarget {_version()}"
+    layer.pseudoRoot.SetInfo("metersPerUnit", 0.01)  # no geometry: USD's fallback units, authored explicitly
+    layer.pseudoRoot.SetInfo("upAxis", "Y")
+    layer.customLayerData = {
+        "startTimecode": take.start_timecode,
+        "liveLinkFace": {
+            "sourceFile": take.source.name,
+            "startTimecode": take.start_timecode,
+            "startTimecodeSeconds": float(take.start_seconds),
+            "timecodeRate": float(TIMECODE_FPS),
+            "rows": int(take.n_frames),
+            "invalidRows": n_invalid,
+            "sampleRate": float(take.sample_rate),
+        },
+        "usdretarget": {"generator": f"usdretarget {_version()} import-llf", "validAttribute": VALID_ATTR},
+    }
+
+
+def _take_prims(layer: Sdf.Layer, root: str, take: LiveLinkTake):
+    """SkelRoot/Skeleton/SkelAnimation specs of a take; returns the (weights, valid flag, angle) attribute paths."""
+    _spec(layer, root, "SkelRoot")
+    skel = _spec(layer, f"{root}/Skel", "Skeleton")
+    anim_path = f"{root}/Skel/Anim"
+    _attr(skel, "joints", Sdf.ValueTypeNames.TokenArray, uniform=True, default=Vt.TokenArray(["root"]))
+    ident = Vt.Matrix4dArray([Gf.Matrix4d(1.0)])
+    _attr(skel, "bindTransforms", Sdf.ValueTypeNames.Matrix4dArray, uniform=True, default=ident)
+    _attr(skel, "restTransforms", Sdf.ValueTypeNames.Matrix4dArray, uniform=True, default=ident)
+    rel = Sdf.RelationshipSpec(skel, "skel:animationSource", False)
+    rel.targetPathList.explicitItems = [Sdf.Path(anim_path)]
+    skel.SetInfo("apiSchemas", Sdf.TokenListOp.CreateExplicit(["SkelBindingAPI"]))
+
+    anim = _spec(layer, anim_path, "SkelAnimation")
+    _attr(anim, "joints", Sdf.ValueTypeNames.TokenArray, uniform=True, default=Vt.TokenArray(["root"]))
+    _attr(anim, "translations", Sdf.ValueTypeNames.Float3Array, default=Vt.Vec3fArray([Gf.Vec3f(0)]))
+    _attr(anim, "rotations", Sdf.ValueTypeNames.QuatfArray, default=Vt.QuatfArray([Gf.Quatf(1)]))
+    _attr(anim, "scales", Sdf.ValueTypeNames.Half3Array, default=Vt.Vec3hArray([Gf.Vec3h(1)]))
+    _attr(anim, "blendShapes", Sdf.ValueTypeNames.TokenArray, uniform=True, default=Vt.TokenArray(take.curve_names))
+    weights = _attr(anim, "blendShapeWeights", Sdf.ValueTypeNames.FloatArray)
+    flag = _attr(anim, VALID_ATTR, Sdf.ValueTypeNames.Bool, custom=True)
+    flag.SetInfo("documentation", "False where Live Link Face lost tracking: no data at that time code")
+    angle_attrs = []
+    for aname in take.angle_names:
+        a = _attr(anim, f"{ANGLE_NAMESPACE}:{aname}", Sdf.ValueTypeNames.Float, custom=True)
+        a.SetInfo("documentation", f"Live Link Face {aname} in radians")
+        angle_attrs.append(a.path)
+    return weights.path, flag.path, angle_attrs
+
+
 def live_link_take_layer(
     take: LiveLinkTake,
     *,
@@ -140,67 +196,20 @@ def live_link_take_layer(
     codes = take_time_codes(take, fps, start, snap_tolerance=snap_tolerance)
     fps = float(fps)
     root_name = _prim_name(name or take.source.name.split(".")[0])
-    root = f"/{root_name}"
     layer = Sdf.Layer.CreateAnonymous(f"{root_name}.usda")
     valid = np.asarray(take.valid, bool)
     n_invalid = int((~valid).sum())
     with Sdf.ChangeBlock():
-        layer.defaultPrim = root_name
-        layer.timeCodesPerSecond = float(fps)
-        layer.framesPerSecond = float(fps)
-        layer.startTimeCode = float(codes[0])
-        layer.endTimeCode = float(codes[-1])
-        layer.documentation = f"Live Link Face take {take.source.name} imported by usdretarget {_version()}"
-        layer.pseudoRoot.SetInfo("metersPerUnit", 0.01)  # no geometry: USD's fallback units, authored explicitly
-        layer.pseudoRoot.SetInfo("upAxis", "Y")
-        layer.customLayerData = {
-            "startTimecode": take.start_timecode,
-            "liveLinkFace": {
-                "sourceFile": take.source.name,
-                "startTimecode": take.start_timecode,
-                "startTimecodeSeconds": float(take.start_seconds),
-                "timecodeRate": float(TIMECODE_FPS),
-                "rows": int(take.n_frames),
-                "invalidRows": n_invalid,
-                "sampleRate": float(take.sample_rate),
-            },
-            "usdretarget": {"generator": f"usdretarget {_version()} import-llf", "validAttribute": VALID_ATTR},
-        }
-        _spec(layer, root, "SkelRoot")
-        skel = _spec(layer, f"{root}/Skel", "Skeleton")
-        anim_path = f"{root}/Skel/Anim"
-        _attr(skel, "joints", Sdf.ValueTypeNames.TokenArray, uniform=True, default=Vt.TokenArray(["root"]))
-        ident = Vt.Matrix4dArray([Gf.Matrix4d(1.0)])
-        _attr(skel, "bindTransforms", Sdf.ValueTypeNames.Matrix4dArray, uniform=True, default=ident)
-        _attr(skel, "restTransforms", Sdf.ValueTypeNames.Matrix4dArray, uniform=True, default=ident)
-        rel = Sdf.RelationshipSpec(skel, "skel:animationSource", False)
-        rel.targetPathList.explicitItems = [Sdf.Path(anim_path)]
-        skel.SetInfo("apiSchemas", Sdf.TokenListOp.CreateExplicit(["SkelBindingAPI"]))
-
-        anim = _spec(layer, anim_path, "SkelAnimation")
-        _attr(anim, "joints", Sdf.ValueTypeNames.TokenArray, uniform=True, default=Vt.TokenArray(["root"]))
-        _attr(anim, "translations", Sdf.ValueTypeNames.Float3Array, default=Vt.Vec3fArray([Gf.Vec3f(0)]))
-        _attr(anim, "rotations", Sdf.ValueTypeNames.QuatfArray, default=Vt.QuatfArray([Gf.Quatf(1)]))
-        _attr(anim, "scales", Sdf.ValueTypeNames.Half3Array, default=Vt.Vec3hArray([Gf.Vec3h(1)]))
-        _attr(anim, "blendShapes", Sdf.ValueTypeNames.TokenArray, uniform=True, default=Vt.TokenArray(take.curve_names))
-        weights = _attr(anim, "blendShapeWeights", Sdf.ValueTypeNames.FloatArray)
-        flag = _attr(anim, VALID_ATTR, Sdf.ValueTypeNames.Bool, custom=True)
-        flag.SetInfo("documentation", "False where Live Link Face lost tracking: no data at that time code")
-        angle_attrs = []
-        for aname in take.angle_names:
-            a = _attr(anim, f"{ANGLE_NAMESPACE}:{aname}", Sdf.ValueTypeNames.Float, custom=True)
-            a.SetInfo("documentation", f"Live Link Face {aname} in radians")
-            angle_attrs.append(a.path)
-        wpath, fpath = weights.path, flag.path
+        _take_metadata(layer, take, root_name, codes, fps, n_invalid)
+        wpath, fpath, angle_attrs = _take_prims(layer, f"/{root_name}", take)
         w32 = take.weights.astype(np.float32)
-        a64 = take.angles
         for r, code in enumerate(codes.tolist()):
             layer.SetTimeSample(fpath, code, bool(valid[r]))
             if not valid[r]:
                 continue
             layer.SetTimeSample(wpath, code, Vt.FloatArray.FromNumpy(w32[r]))
             for j, apath in enumerate(angle_attrs):
-                layer.SetTimeSample(apath, code, float(a64[r, j]))
+                layer.SetTimeSample(apath, code, float(take.angles[r, j]))
     if n_invalid:
         log.info("%s: %d rows without tracking written as gaps (retarget:valid = false)", take.source, n_invalid)
     return layer

@@ -403,14 +403,22 @@ class LabelEditor:
         if name in siblings - {Sdf.Path(r.path).name for r in clash}:
             raise InputError(f"{self.shot_path}: {scope}/{name} already exists")
         path = Sdf.Path(scope).AppendChild(name)
+        self._author(path, source, pose, float(source_time), float(pose_time))
+        self.changed = True
+        log.info("%s: %s = %s @ %g  <->  %s @ %g", self.labels_path, path, source, source_time, pose, pose_time)
+        return str(path)
+
+    def _author(self, path: Sdf.Path, source: str, pose: str, source_time: float, pose_time: float) -> None:
+        """Write the RetargetLabel spec (and the scope's undefined ancestors, a new scope as a Scope)."""
         undefined = [a for a in path.GetParentPath().GetPrefixes() if not _is_defined(self.stage, a)]
+        scope = self.stage.GetPrimAtPath(path.GetParentPath())
+        new_scope = path.GetParentPath() in undefined and not (scope and scope.GetTypeName())
         with Sdf.ChangeBlock():
             spec = Sdf.CreatePrimInLayer(self.layer, path)  # ancestors are created as overs
             for ancestor in undefined:
-                ancestor_spec = self.layer.GetPrimAtPath(ancestor)
-                ancestor_spec.specifier = Sdf.SpecifierDef
-                if ancestor == path.GetParentPath() and not self.stage.GetPrimAtPath(ancestor):
-                    ancestor_spec.typeName = "Scope"
+                self.layer.GetPrimAtPath(ancestor).specifier = Sdf.SpecifierDef
+            if new_scope:
+                self.layer.GetPrimAtPath(path.GetParentPath()).typeName = "Scope"
             spec.specifier = Sdf.SpecifierDef
             spec.typeName = LABEL_TYPE
             for rel_name, target in (("source", source), ("poseAnimation", pose)):
@@ -419,9 +427,6 @@ class LabelEditor:
             for attr_name, value in (("sourceTime", source_time), ("poseTime", pose_time)):
                 attr = Sdf.AttributeSpec(spec, attr_name, Sdf.ValueTypeNames.TimeCode)
                 attr.default = Sdf.TimeCode(float(value) * self._scale)
-        self.changed = True
-        log.info("%s: %s = %s @ %g  <->  %s @ %g", self.labels_path, path, source, source_time, pose, pose_time)
-        return str(path)
 
     def _remove_record(self, record: LabelRecord) -> None:
         path = Sdf.Path(record.path)

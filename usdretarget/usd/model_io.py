@@ -259,31 +259,8 @@ def is_model_layer(layer: Sdf.Layer) -> bool:
     return bool(layer.customLayerData.get(MODEL_LAYER_KEY, False))
 
 
-def write_model_layer(
-    path: str | os.PathLike,
-    arrays: Mapping,
-    *,
-    input_hash: str,
-    source_names: Sequence[str] | None,
-    target_names: Sequence[str] | None,
-    meters_per_unit: float,
-    prim_name: str = "Model",
-    up_axis: str = "Y",
-    extra: Mapping | None = None,
-    force: bool = False,
-) -> Path:
-    """Write a model layer (``.usdc`` compact, ``.usda`` readable) atomically; returns its path.
-
-    ``arrays``: flat dict (``Retargeter.to_arrays()``); ``input_hash``: sha256 hex of the training inputs
-    (:func:`input_hash_of`); ``source_names``/``target_names``: marker and parameter names in column order;
-    ``meters_per_unit``: unit of the training markers; ``up_axis``: authored as layer metadata (Y is USD's
-    fallback); ``extra``: plain values stored in ``customLayerData`` under ``usdretarget:<key>``.
-    An existing file at ``path`` that is read-only, unreadable or not a usdretarget model layer is never
-    overwritten (InputError, :func:`check_model_layer_file`); ``force`` lifts the last two.
-    """
-    from usdretarget import __version__
-
-    dest = Path(path)
+def _check_write_args(dest: Path, arrays, input_hash, meters_per_unit, prim_name, up_axis) -> float:
+    """ValueError for an argument of :func:`write_model_layer` that cannot be written; returns metersPerUnit."""
     if dest.suffix not in (".usda", ".usdc", ".usd"):
         raise ValueError(f"path: model layer must end in .usdc, .usda or .usd, got {dest.name!r}")
     if not isinstance(arrays, Mapping) or not arrays:
@@ -297,17 +274,12 @@ def write_model_layer(
         raise ValueError(f"prim_name: {prim_name!r} is not a valid prim name")
     if up_axis not in ("Y", "Z"):
         raise ValueError(f"up_axis: expected 'Y' or 'Z', got {up_axis!r}")
-    src = _names("source_names", source_names)
-    tgt = _names("target_names", target_names)
-    check_replaceable(dest, owned=is_model_layer, what="a usdretarget model layer", force=force,
-                      remedy="rerun with --force to retrain and replace it")
+    return mpu
 
-    encoded = []
-    used: set[str] = set()
-    for key, value in arrays.items():
-        if not isinstance(key, str) or not key:
-            raise ValueError(f"arrays: keys must be non-empty str, got {key!r}")
-        encoded.append((key, _attr_name(key, used), *_encode(key, value)))
+
+def _model_layer(dest: Path, encoded, *, input_hash, src, tgt, mpu, prim_name, up_axis, extra) -> Sdf.Layer:
+    """The anonymous model layer: metadata, stamp, the RetargetModel prim with header and encoded entries."""
+    from usdretarget import __version__
 
     layer = Sdf.Layer.CreateAnonymous("model" + dest.suffix)
     with Sdf.ChangeBlock():
@@ -332,6 +304,45 @@ def write_model_layer(
             if shape is not None:
                 _uniform(prim, _DATA + name + ":shape", Sdf.ValueTypeNames.Int64Array,
                          Vt.Int64Array([int(s) for s in shape]))
+    return layer
+
+
+def write_model_layer(
+    path: str | os.PathLike,
+    arrays: Mapping,
+    *,
+    input_hash: str,
+    source_names: Sequence[str] | None,
+    target_names: Sequence[str] | None,
+    meters_per_unit: float,
+    prim_name: str = "Model",
+    up_axis: str = "Y",
+    extra: Mapping | None = None,
+    force: bool = False,
+) -> Path:
+    """Write a model layer (``.usdc`` compact, ``.usda`` readable) atomically; returns its path.
+
+    ``arrays``: flat dict (``Retargeter.to_arrays()``); ``input_hash``: sha256 hex of the training inputs
+    (:func:`input_hash_of`); ``source_names``/``target_names``: marker and parameter names in column order;
+    ``meters_per_unit``: unit of the training markers; ``up_axis``: authored as layer metadata (Y is USD's
+    fallback); ``extra``: plain values stored in ``customLayerData`` under ``usdretarget:<key>``.
+    An existing file at ``path`` that is read-only, unreadable or not a usdretarget model layer is never
+    overwritten (InputError, :func:`check_model_layer_file`); ``force`` lifts the last two.
+    """
+    dest = Path(path)
+    mpu = _check_write_args(dest, arrays, input_hash, meters_per_unit, prim_name, up_axis)
+    src = _names("source_names", source_names)
+    tgt = _names("target_names", target_names)
+    check_replaceable(dest, owned=is_model_layer, what="a usdretarget model layer", force=force,
+                      remedy="rerun with --force to retrain and replace it")
+    encoded = []
+    used: set[str] = set()
+    for key, value in arrays.items():
+        if not isinstance(key, str) or not key:
+            raise ValueError(f"arrays: keys must be non-empty str, got {key!r}")
+        encoded.append((key, _attr_name(key, used), *_encode(key, value)))
+    layer = _model_layer(dest, encoded, input_hash=input_hash, src=src, tgt=tgt, mpu=mpu, prim_name=prim_name,
+                         up_axis=up_axis, extra=extra)
     try:
         dest.parent.mkdir(parents=True, exist_ok=True)
         (written,) = atomic_export([(layer, dest)])
