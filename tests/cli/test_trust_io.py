@@ -277,3 +277,20 @@ def test_damaged_model_layer_refused_before_training(shot, capsys, damage):
                 "user": "is not a usdretarget model layer"}[damage]
     assert "shot_model.usdc" in err and expected in err and "--force" in err
     assert _sha(shot.parent) == before
+
+
+# ------------------------------------------------------------------------- 13: read-only outputs
+@pytest.mark.parametrize("name", ["shot_retargeted.usda", "shot_retarget.usdc"])
+def test_run_refuses_read_only_outputs_before_running(shot, capsys, name):
+    assert main(["-q", "run", str(shot), "--no-progress"]) == 0
+    target = shot.parent / name
+    target.chmod(stat.S_IRUSR | stat.S_IRGRP | stat.S_IROTH)
+    try:
+        before = _sha(shot.parent)
+        assert main(["run", str(shot), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert f"{name}: is read-only; refusing to replace it" in err
+        assert "training" not in err and "trained" not in err
+        assert _sha(shot.parent) == before
+    finally:
+        target.chmod(0o644)
