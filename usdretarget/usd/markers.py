@@ -21,7 +21,7 @@ import numpy as np
 from pxr import Gf, Sdf, Usd, UsdGeom, Vt
 
 from usdretarget.errors import InputError
-from usdretarget.usd.rigs import filter_names
+from usdretarget.usd.rigs import filter_names, stage_label
 
 __all__ = ["MarkerSet", "read_markers", "write_markers", "defining_meters_per_unit", "VALID_PRIMVAR"]
 
@@ -134,10 +134,6 @@ def defining_meters_per_unit(attr: Usd.Attribute, time: Usd.TimeCode = Usd.TimeC
 
 
 # -------------------------------------------------------------------------------------------------- reading
-def _where(stage: Usd.Stage) -> str:
-    return stage.GetRootLayer().identifier
-
-
 def _token_list(where, prim, name) -> tuple[str, ...] | None:
     attr = prim.GetAttribute(name)
     if not attr or not attr.HasAuthoredValue():
@@ -180,6 +176,190 @@ def _apply(points: np.ndarray, mats: np.ndarray) -> np.ndarray:
     return np.einsum("tmi,tij->tmj", points, mats[:, :3, :3]) + mats[:, None, 3, :3]
 
 
+def _points_attribute(stage: Usd.Stage, prim_path) -> tuple[Usd.Prim, Usd.Attribute]:
+    """(Points prim, its authored ``points`` attribute of a vec3 array type); InputError otherwise."""
+    where = stage_label(stage)
+    prim = stage.GetPrimAtPath(Sdf.Path(str(prim_path)))
+    if not prim:
+        raise InputError(f"{where}: marker prim {prim_path} not found")
+    if not prim.IsA(UsdGeom.PointBased):
+        raise InputError(f"{where}: marker prim {prim_path} is a {prim.GetTypeName() or 'typeless prim'}, expected Points")
+    attr = prim.GetAttribute(UsdGeom.Tokens.points)
+    if not attr or not attr.HasAuthoredValue():
+        raise InputError(f"{where}: {prim_path}.points is missing")
+    if attr.GetTypeName().cppTypeName not in ("VtArray<GfVec3f>", "VtArray<GfVec3d>", "VtArray<GfVec3h>"):
+        raise InputError(f"{where}: {prim_path}.points is {attr.GetTypeName()}, expected point3f[]")
+    return prim, attr
+
+
+def _evaluation_times(where: str, prim_path, attr: Usd.Attribute, times) -> np.ndarray:
+    """(T,) stage time codes to read: ``times`` as given, else the time samples of ``points`` (none: InputError)."""
+    if times is None:
+        sample_times = np.asarray(attr.GetTimeSamples(), dtype=np.float64)
+        if sample_times.size == 0:
+            raise InputError(f"{where}: {prim_path}.points has no time samples (a marker set is animated)")
+        return sample_times
+    t = np.asarray(times, dtype=np.float64).reshape(-1)
+    if t.size == 0:
+        raise InputError(f"read_markers: no times given for {prim_path}")
+    return t
+
+
+def _read_validity(where: str, prim: Usd.Prim, times: np.ndarray, counts: np.ndarray) -> list[np.ndarray]:
+    """Per time code ``times[i]`` the (counts[i],) bool validity of the points, from ``primvars:mocap:valid``.
+
+    Unauthored primvar (or no sample at a time): every point valid. InputError when the primvar is not bool[]
+    or its size differs from the point count at a time.
+    """
+    attr = prim.GetAttribute(VALID_PRIMVAR)
+    if not attr or not attr.HasAuthoredValue():
+        return [np.ones(n, bool) for n in counts]
+    if attr.GetTypeName() != Sdf.ValueTypeNames.BoolArray:
+        raise InputError(f"{where}: {attr.GetPath()} is {attr.GetTypeName()}, expected bool[]")
+    query = Usd.AttributeQuery(attr)
+    out = []
+    for i, tc in enumerate(times):
+        v = query.Get(Usd.TimeCode(float(tc)))
+        v = np.ones(counts[i], bool) if v is None else np.asarray(v, dtype=bool)
+        if v.size != counts[i]:
+            raise InputError(f"{where}: {attr.GetPath()} has {v.size} entries at time {tc:g} for {counts[i]} points")
+        out.append(v)
+    return out
+
+
+def _read_ids(where: str, prim_path, prim: Usd.Prim, times: np.ndarray, counts: np.ndarray) -> list[np.ndarray] | None:
+    """Per time code the (counts[i],) int64 ``ids`` of the points; None when ``ids`` is unauthored.
+
+    No sample at a time reads as no ids; InputError when the size differs from the point count at a time.
+    """
+    attr = prim.GetAttribute(UsdGeom.Tokens.ids)
+    if not attr or not attr.HasAuthoredValue():
+        return None
+    query = Usd.AttributeQuery(attr)
+    out = []
+    for i, tc in enumerate(times):
+        ids = query.Get(Usd.TimeCode(float(tc)))
+        ids = np.zeros(0, np.int64) if ids is None else np.asarray(ids, dtype=np.int64)
+        if ids.size != counts[i]:
+            raise InputError(
+                f"{where}: {prim_path}.ids has {ids.size} entries at time {tc:g} for {counts[i]} points"
+            )
+        out.append(ids)
+    return out
+
+
+def _read_samples(where, prim_path, prim, attr, times):
+    """Per time code the raw samples: ([points (n_i, 3)], [valid (n_i,) bool], [ids (n_i,) int64] or None).
+
+    Points are in the values' own units and space (a frame without a sample has no points).
+    """
+    query = Usd.AttributeQuery(attr)
+    empty = np.zeros((0, 3), np.float32)
+    raw_points = [_as_points(query.Get(Usd.TimeCode(float(tc))), empty) for tc in times]
+    counts = np.array([len(p) for p in raw_points])
+    return raw_points, _read_validity(where, prim, times, counts), _read_ids(where, prim_path, prim, times, counts)
+
+
+def _place_by_ids(where, prim_path, names, times, raw_points, raw_valid, raw_ids):
+    """(names (M,), points (T, M, 3), valid (T, M)) from per-frame point lists keyed by ``ids``.
+
+    With ``names`` each id indexes them (InputError outside); without, markers are the ids seen (``id<k>``).
+    A marker absent at a frame is invalid there; an id repeated within a frame is an InputError.
+    """
+    all_ids = np.unique(np.concatenate(raw_ids)) if raw_ids else np.zeros(0, np.int64)
+    if names is None:
+        names = tuple(f"id{i}" for i in all_ids)
+        slot = {int(i): k for k, i in enumerate(all_ids)}
+    else:
+        bad = all_ids[(all_ids < 0) | (all_ids >= len(names))]
+        if bad.size:
+            raise InputError(
+                f"{where}: {prim_path}.ids holds {bad[:5].tolist()} outside mocap:markerNames ({len(names)} names)"
+            )
+        slot = {i: i for i in range(len(names))}
+    m = len(names)
+    points = np.zeros((times.size, m, 3))
+    valid = np.zeros((times.size, m), bool)
+    for i, (pts, v, ids) in enumerate(zip(raw_points, raw_valid, raw_ids)):
+        cols = np.array([slot[int(k)] for k in ids], dtype=np.int64)
+        if np.unique(cols).size != cols.size:
+            raise InputError(f"{where}: {prim_path}.ids repeats an id at time {times[i]:g}")
+        points[i, cols] = pts
+        valid[i, cols] = v
+    return names, points, valid
+
+
+def _stack_fixed(where, prim_path, names, times, raw_points, raw_valid):
+    """(names (M,), points (T, M, 3), valid (T, M)) from per-frame point lists in a fixed marker order.
+
+    InputError when the point count changes over time or differs from the number of ``names``; without
+    names, markers are named ``m0..``.
+    """
+    counts = np.array([len(p) for p in raw_points])
+    if np.any(counts != counts[0]):
+        first = int(np.argmax(counts != counts[0]))
+        raise InputError(
+            f"{where}: {prim_path}.points has {len(raw_points[0])} points at time {times[0]:g} but "
+            f"{len(raw_points[first])} at time {times[first]:g}, and no ids to map them onto markers"
+        )
+    m = int(counts[0])
+    if names is None:
+        _log.warning("%s: %s has no %s; naming markers m0..m%d", where, prim_path, NAMES_ATTR, m - 1)
+        names = tuple(f"m{i}" for i in range(m))
+    elif len(names) != m:
+        raise InputError(f"{where}: {prim_path} has {m} points but {len(names)} mocap:markerNames")
+    return names, np.stack(raw_points).astype(np.float64), np.stack(raw_valid)
+
+
+def _check_finite(where, prim_path, names, times, points, valid) -> None:
+    """InputError naming the first valid point holding NaN/inf; then, in place, valid &= finite, invalid -> 0."""
+    finite = np.isfinite(points).all(axis=2)
+    bad = valid & ~finite
+    if bad.any():
+        f, k = np.argwhere(bad)[0]
+        raise InputError(
+            f"{where}: {prim_path}.points holds NaN/inf for marker {names[k]} at time {times[f]:g} "
+            f"(mark it invalid in {VALID_PRIMVAR} instead)"
+        )
+    valid &= finite
+    points[~valid] = 0.0
+
+
+def _frame_matrices(stage, prim_path, prim, times, relative_to) -> np.ndarray:
+    """(T, 4, 4) from the Points prim's local space to world space, or to ``relative_to``'s local space.
+
+    Warns when the matrices scale (their units are taken to be the defining layer's).
+    """
+    where = stage_label(stage)
+    mats = _world_matrices(stage, prim, times)
+    if relative_to is not None:
+        head = stage.GetPrimAtPath(Sdf.Path(str(relative_to)))
+        if not head or not head.IsA(UsdGeom.Xformable):
+            raise InputError(f"{where}: head prim {relative_to} not found or not transformable")
+        inv = np.linalg.inv(_world_matrices(stage, head, times))
+        mats = np.einsum("tij,tjk->tik", mats, inv)
+    det = np.linalg.det(mats[:, :3, :3])
+    if np.any(np.abs(np.abs(det) - 1.0) > 1e-4):
+        _log.warning(
+            "%s: the transforms above %s scale its points (by up to %g); points are taken in the units of "
+            "the layer defining them: pass scale= if the transform already converts units",
+            where, prim_path, float(np.cbrt(np.abs(det)).max()),
+        )
+    return mats
+
+
+def _meters_per_unit(where, prim_path, attr, scale) -> float:
+    """Meters per unit of the ``points`` values: ``scale`` (positive, else InputError) or the defining layer's."""
+    if scale is None:
+        mpu, layer_id = defining_meters_per_unit(attr)
+        _log.debug("%s: %s.points in units of %g m (from %s)", where, prim_path, mpu, layer_id)
+        return mpu
+    mpu = float(scale)
+    if not np.isfinite(mpu) or mpu <= 0:
+        raise InputError(f"read_markers: scale must be a positive number of meters per unit, got {scale!r}")
+    return mpu
+
+
 def read_markers(
     stage: Usd.Stage,
     prim_path,
@@ -201,140 +381,25 @@ def read_markers(
     Errors (InputError naming file, prim, attribute and frame): missing prim or points, wrong types, no time
     samples, point count changing without ``ids``, NaN/inf in valid points, validity of the wrong size.
     """
-    where = _where(stage)
-    prim = stage.GetPrimAtPath(Sdf.Path(str(prim_path)))
-    if not prim:
-        raise InputError(f"{where}: marker prim {prim_path} not found")
-    if not prim.IsA(UsdGeom.PointBased):
-        raise InputError(f"{where}: marker prim {prim_path} is a {prim.GetTypeName() or 'typeless prim'}, expected Points")
-    attr = prim.GetAttribute(UsdGeom.Tokens.points)
-    if not attr or not attr.HasAuthoredValue():
-        raise InputError(f"{where}: {prim_path}.points is missing")
-    if attr.GetTypeName().cppTypeName not in ("VtArray<GfVec3f>", "VtArray<GfVec3d>", "VtArray<GfVec3h>"):
-        raise InputError(f"{where}: {prim_path}.points is {attr.GetTypeName()}, expected point3f[]")
-    sample_times = np.asarray(attr.GetTimeSamples(), dtype=np.float64)
-    if times is None:
-        if sample_times.size == 0:
-            raise InputError(f"{where}: {prim_path}.points has no time samples (a marker set is animated)")
-        t = sample_times
-    else:
-        t = np.asarray(times, dtype=np.float64).reshape(-1)
-        if t.size == 0:
-            raise InputError(f"read_markers: no times given for {prim_path}")
-
+    where = stage_label(stage)
+    prim, attr = _points_attribute(stage, prim_path)
+    t = _evaluation_times(where, prim_path, attr, times)
     names = _token_list(where, prim, NAMES_ATTR)
     rigid = _token_list(where, prim, RIGID_ATTR) or ()
-    ids_attr = prim.GetAttribute(UsdGeom.Tokens.ids)
-    use_ids = bool(ids_attr) and ids_attr.HasAuthoredValue()
-    valid_attr = prim.GetAttribute(VALID_PRIMVAR)
-    if valid_attr and valid_attr.HasAuthoredValue() and valid_attr.GetTypeName() != Sdf.ValueTypeNames.BoolArray:
-        raise InputError(f"{where}: {valid_attr.GetPath()} is {valid_attr.GetTypeName()}, expected bool[]")
-    qp = Usd.AttributeQuery(attr)
-    qv = Usd.AttributeQuery(valid_attr) if valid_attr and valid_attr.HasAuthoredValue() else None
-    qi = Usd.AttributeQuery(ids_attr) if use_ids else None
 
-    codes = [Usd.TimeCode(float(tc)) for tc in t]
-    empty = np.zeros((0, 3), np.float32)
-    raw_points = [_as_points(qp.Get(c), empty) for c in codes]
-    counts = np.array([len(p) for p in raw_points])
-    raw_valid = []
-    if qv is not None:
-        for i, c in enumerate(codes):
-            v = qv.Get(c)
-            v = np.ones(counts[i], bool) if v is None else np.asarray(v, dtype=bool)
-            if v.size != counts[i]:
-                raise InputError(
-                    f"{where}: {valid_attr.GetPath()} has {v.size} entries at time {t[i]:g} for {counts[i]} points"
-                )
-            raw_valid.append(v)
+    raw_points, raw_valid, raw_ids = _read_samples(where, prim_path, prim, attr, t)
+    if raw_ids is not None:
+        names, points, valid = _place_by_ids(where, prim_path, names, t, raw_points, raw_valid, raw_ids)
     else:
-        raw_valid = [np.ones(n, bool) for n in counts]
-    raw_ids = []
-    if qi is not None:
-        for i, c in enumerate(codes):
-            ids = qi.Get(c)
-            ids = np.zeros(0, np.int64) if ids is None else np.asarray(ids, dtype=np.int64)
-            if ids.size != counts[i]:
-                raise InputError(
-                    f"{where}: {prim_path}.ids has {ids.size} entries at time {t[i]:g} for {counts[i]} points"
-                )
-            raw_ids.append(ids)
-
-    if use_ids:
-        all_ids = np.unique(np.concatenate(raw_ids)) if raw_ids else np.zeros(0, np.int64)
-        if names is None:
-            names = tuple(f"id{i}" for i in all_ids)
-            slot = {int(i): k for k, i in enumerate(all_ids)}
-        else:
-            bad = all_ids[(all_ids < 0) | (all_ids >= len(names))]
-            if bad.size:
-                raise InputError(
-                    f"{where}: {prim_path}.ids holds {bad[:5].tolist()} outside mocap:markerNames ({len(names)} names)"
-                )
-            slot = {i: i for i in range(len(names))}
-        m = len(names)
-        points = np.zeros((t.size, m, 3))
-        valid = np.zeros((t.size, m), bool)
-        for i, (pts, v, ids) in enumerate(zip(raw_points, raw_valid, raw_ids)):
-            cols = np.array([slot[int(k)] for k in ids], dtype=np.int64)
-            if np.unique(cols).size != cols.size:
-                raise InputError(f"{where}: {prim_path}.ids repeats an id at time {t[i]:g}")
-            points[i, cols] = pts
-            valid[i, cols] = v
-    else:
-        if np.any(counts != counts[0]):
-            first = int(np.argmax(counts != counts[0]))
-            raise InputError(
-                f"{where}: {prim_path}.points has {len(raw_points[0])} points at time {t[0]:g} but "
-                f"{len(raw_points[first])} at time {t[first]:g}, and no ids to map them onto markers"
-            )
-        m = int(counts[0])
-        if names is None:
-            _log.warning("%s: %s has no %s; naming markers m0..m%d", where, prim_path, NAMES_ATTR, m - 1)
-            names = tuple(f"m{i}" for i in range(m))
-        elif len(names) != m:
-            raise InputError(f"{where}: {prim_path} has {m} points but {len(names)} mocap:markerNames")
-        points = np.stack(raw_points).astype(np.float64)
-        valid = np.stack(raw_valid)
-
-    finite = np.isfinite(points).all(axis=2)
-    bad = valid & ~finite
-    if bad.any():
-        f, k = np.argwhere(bad)[0]
-        raise InputError(
-            f"{where}: {prim_path}.points holds NaN/inf for marker {names[k]} at time {t[f]:g} "
-            f"(mark it invalid in {VALID_PRIMVAR} instead)"
-        )
-    valid &= finite
-    points[~valid] = 0.0
+        names, points, valid = _stack_fixed(where, prim_path, names, t, raw_points, raw_valid)
+    _check_finite(where, prim_path, names, t, points, valid)
 
     if world or relative_to is not None:
-        mats = _world_matrices(stage, prim, t)
-        if relative_to is not None:
-            head = stage.GetPrimAtPath(Sdf.Path(str(relative_to)))
-            if not head or not head.IsA(UsdGeom.Xformable):
-                raise InputError(f"{where}: head prim {relative_to} not found or not transformable")
-            inv = np.linalg.inv(_world_matrices(stage, head, t))
-            mats = np.einsum("tij,tjk->tik", mats, inv)
-        det = np.linalg.det(mats[:, :3, :3])
-        if np.any(np.abs(np.abs(det) - 1.0) > 1e-4):
-            _log.warning(
-                "%s: the transforms above %s scale its points (by up to %g); points are taken in the units of "
-                "the layer defining them: pass scale= if the transform already converts units",
-                where, prim_path, float(np.cbrt(np.abs(det)).max()),
-            )
+        mats = _frame_matrices(stage, prim_path, prim, t, relative_to)
         if not np.allclose(mats, np.eye(4)):
             points = _apply(points, mats)
             points[~valid] = 0.0
-
-    if scale is None:
-        mpu, layer_id = defining_meters_per_unit(attr)
-        _log.debug("%s: %s.points in units of %g m (from %s)", where, prim_path, mpu, layer_id)
-    else:
-        mpu = float(scale)
-        if not np.isfinite(mpu) or mpu <= 0:
-            raise InputError(f"read_markers: scale must be a positive number of meters per unit, got {scale!r}")
-    points *= mpu
+    points *= _meters_per_unit(where, prim_path, attr, scale)
 
     rate_attr = prim.GetAttribute(RATE_ATTR)
     rate = float(rate_attr.Get()) if rate_attr and rate_attr.HasAuthoredValue() else 0.0
