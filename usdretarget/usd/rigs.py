@@ -320,8 +320,11 @@ def parse_attribute_spec(spec: str) -> tuple[Sdf.Path, int | None]:
     return path, (int(m.group("index")) if m.group("index") is not None else None)
 
 
-def _resolve_animation(stage: Usd.Stage, path) -> Usd.Prim | None:
-    """SkelAnimation at or bound to ``path`` (SkelAnimation, Skeleton, SkelRoot or skinned mesh); None if unbound."""
+def resolve_animation(stage: Usd.Stage, path) -> Usd.Prim | None:
+    """The SkelAnimation at ``path`` or bound to it (Skeleton, SkelRoot or skinned mesh); None when unbound.
+
+    InputError when the prim is missing or holds several Skeletons.
+    """
     prim = _prim(stage, path, "animation")
     if prim.IsA(UsdSkel.Animation):
         return prim
@@ -331,14 +334,6 @@ def _resolve_animation(stage: Usd.Stage, path) -> Usd.Prim | None:
     skel = _find_skeleton(stage, prim)
     anim = UsdSkel.BindingAPI(skel).GetInheritedAnimationSource()
     return anim if anim else None
-
-
-def resolve_animation(stage: Usd.Stage, path) -> Usd.Prim | None:
-    """The SkelAnimation at ``path`` or bound to it (Skeleton, SkelRoot or skinned mesh); None when unbound.
-
-    InputError when the prim is missing or holds several Skeletons.
-    """
-    return _resolve_animation(stage, path)
 
 
 def _find_skeleton(stage: Usd.Stage, prim: Usd.Prim) -> Usd.Prim:
@@ -380,56 +375,72 @@ def read_parameters(
     times: stage time codes to evaluate (default: the union of authored time samples; with none, one row
     at the stage start time code holding the default value). include/exclude: fnmatch globs on names.
     """
-    where = stage_label(stage)
     if isinstance(source, (str, Sdf.Path)) and "." in str(source).rsplit("/", 1)[-1]:
         source = [str(source)]  # one attribute spec
     if isinstance(source, (str, Sdf.Path)):
-        anim = _resolve_animation(stage, source)
-        if anim is None:
-            raise InputError(f"{where}: {source} has no SkelAnimation bound (skel:animationSource)")
-        skel_anim = UsdSkel.Animation(anim)
-        names_attr, weights_attr = skel_anim.GetBlendShapesAttr(), skel_anim.GetBlendShapeWeightsAttr()
-        names = tuple(str(n) for n in (names_attr.Get() or []))
-        if not names:
-            raise InputError(f"{where}: {anim.GetPath()}.blendShapes is empty or unauthored")
-        t = _times(stage, [weights_attr], times)
-        q = Usd.AttributeQuery(weights_attr)
-        values = np.zeros((t.size, len(names)))
-        for i, tc in enumerate(t):
-            v = q.Get(Usd.TimeCode(tc))
-            if v is None:
-                v = [0.0] * len(names)  # unauthored weights: the rest pose
-            if len(v) != len(names):
-                raise InputError(
-                    f"{where}: {anim.GetPath()}.blendShapeWeights has {len(v)} values at time {tc:g} "
-                    f"but blendShapes has {len(names)} names"
-                )
-            values[i] = v
-        sources = tuple(f"{anim.GetPath()}.blendShapeWeights[{k}]" for k in range(len(names)))
+        names, values, t, sources = _read_animation_weights(stage, source, times)
     else:
-        items = list(source.items()) if isinstance(source, Mapping) else [(str(s), str(s)) for s in source]
-        if not items:
-            raise InputError("read_parameters: no parameters given")
-        parsed = []
-        for name, spec in items:
-            prop, index = parse_attribute_spec(spec)
-            prim = _prim(stage, prop.GetPrimPath(), "parameter")
-            attr = prim.GetAttribute(prop.name)
-            if not attr:
-                raise InputError(f"{where}: attribute {prop} not found (parameter {name})")
-            parsed.append((name, spec, attr, index))
-        t = _times(stage, [p[2] for p in parsed], times)
-        values = np.zeros((t.size, len(parsed)))
-        for j, (name, spec, attr, index) in enumerate(parsed):
-            q = Usd.AttributeQuery(attr)
-            for i, tc in enumerate(t):
-                values[i, j] = _scalar(where, attr, index, q.Get(Usd.TimeCode(tc)), tc)
-        names = tuple(p[0] for p in parsed)
-        sources = tuple(p[1] for p in parsed)
+        names, values, t, sources = _read_attribute_specs(stage, source, times)
     keep = filter_names(names, include, exclude)
     return ParameterTrack(
         tuple(names[k] for k in keep), values[:, keep], t, tuple(sources[k] for k in keep)
     )
+
+
+def _read_animation_weights(stage: Usd.Stage, source, times):
+    """(names (P,), values (T, P), times (T,), sources (P,)) of the SkelAnimation at or bound to ``source``.
+
+    Columns are its ``blendShapes``; a time without authored weights reads as the rest pose (zeros).
+    InputError when nothing is bound, blendShapes is empty, or the weights' length differs at a time.
+    """
+    where = stage_label(stage)
+    anim = resolve_animation(stage, source)
+    if anim is None:
+        raise InputError(f"{where}: {source} has no SkelAnimation bound (skel:animationSource)")
+    skel_anim = UsdSkel.Animation(anim)
+    names_attr, weights_attr = skel_anim.GetBlendShapesAttr(), skel_anim.GetBlendShapeWeightsAttr()
+    names = tuple(str(n) for n in (names_attr.Get() or []))
+    if not names:
+        raise InputError(f"{where}: {anim.GetPath()}.blendShapes is empty or unauthored")
+    t = _times(stage, [weights_attr], times)
+    q = Usd.AttributeQuery(weights_attr)
+    values = np.zeros((t.size, len(names)))
+    for i, tc in enumerate(t):
+        v = q.Get(Usd.TimeCode(tc))
+        if v is None:
+            v = [0.0] * len(names)  # unauthored weights: the rest pose
+        if len(v) != len(names):
+            raise InputError(
+                f"{where}: {anim.GetPath()}.blendShapeWeights has {len(v)} values at time {tc:g} "
+                f"but blendShapes has {len(names)} names"
+            )
+        values[i] = v
+    sources = tuple(f"{anim.GetPath()}.blendShapeWeights[{k}]" for k in range(len(names)))
+    return names, values, t, sources
+
+
+def _read_attribute_specs(stage: Usd.Stage, source, times):
+    """(names (P,), values (T, P), times (T,), sources (P,)) of attribute specs: a sequence of specs (each its
+    own name) or a mapping {name: spec}. InputError for no specs, missing prims/attributes, non-float values."""
+    where = stage_label(stage)
+    items = list(source.items()) if isinstance(source, Mapping) else [(str(s), str(s)) for s in source]
+    if not items:
+        raise InputError("read_parameters: no parameters given")
+    parsed = []
+    for name, spec in items:
+        prop, index = parse_attribute_spec(spec)
+        prim = _prim(stage, prop.GetPrimPath(), "parameter")
+        attr = prim.GetAttribute(prop.name)
+        if not attr:
+            raise InputError(f"{where}: attribute {prop} not found (parameter {name})")
+        parsed.append((name, spec, attr, index))
+    t = _times(stage, [p[2] for p in parsed], times)
+    values = np.zeros((t.size, len(parsed)))
+    for j, (name, spec, attr, index) in enumerate(parsed):
+        q = Usd.AttributeQuery(attr)
+        for i, tc in enumerate(t):
+            values[i, j] = _scalar(where, attr, index, q.Get(Usd.TimeCode(tc)), tc)
+    return tuple(p[0] for p in parsed), values, t, tuple(p[1] for p in parsed)
 
 
 def _times(stage, attrs, times) -> np.ndarray:
@@ -468,6 +479,132 @@ def _check_not_instance_proxy(stage: Usd.Stage, prim: Usd.Prim) -> None:
         )
 
 
+@dataclass
+class _Write:
+    """One property to author: prop path, its value type, entries [(element index or None, track column)],
+    n_total the blendShapes count for ``blendShapeWeights`` (None otherwise), attr the composed input
+    attribute (None for a SkelAnimation still to be created)."""
+
+    prop: Sdf.Path
+    type_name: Sdf.ValueTypeName
+    entries: list[tuple[int | None, int]]
+    n_total: int | None
+    attr: Usd.Attribute | None
+
+
+def _checked_values(track: ParameterTrack, ranges) -> np.ndarray:
+    """(T, P) copy of the track's values clamped to ``ranges``; InputError naming the first NaN/inf."""
+    values = track.values.copy()
+    if not np.all(np.isfinite(values)):
+        bad = np.argwhere(~np.isfinite(values))[0]
+        raise InputError(
+            f"write_parameters: value of {track.names[bad[1]]} at time {track.times[bad[0]]:g} is NaN or inf"
+        )
+    for name, (lo, hi) in (ranges or {}).items():
+        if name in track.names:
+            j = track.names.index(name)
+            values[:, j] = np.clip(values[:, j], lo, hi)
+    return values
+
+
+def _weights_write(stage: Usd.Stage, target, track: ParameterTrack, driven, times):
+    """(the ``blendShapeWeights`` write for the ``driven`` columns, (path, blendShapes) of a SkelAnimation
+    to create or None). InputError for columns that are not blend shapes of the animation; warns when
+    input samples between the written times would be hidden."""
+    where = stage_label(stage)
+    anim_prim, created = _animation_for_write(stage, target)
+    if anim_prim is not None:
+        _check_not_instance_proxy(stage, anim_prim)
+        anim_path = anim_prim.GetPath()
+        anim = UsdSkel.Animation(anim_prim)
+        names = [str(n) for n in (anim.GetBlendShapesAttr().Get() or [])]
+        weights_attr = anim.GetBlendShapeWeightsAttr()
+    else:
+        (anim_path, names), weights_attr = created, None
+    index = {n: i for i, n in enumerate(names)}
+    unknown = [n for n in driven if n not in index]
+    if unknown:
+        raise InputError(f"{where}: parameters {unknown} are neither blend shapes of {anim_path} nor given in specs")
+    cols = [(index[n], track.names.index(n)) for n in driven]
+    if weights_attr is not None and len(times):
+        written = set(times)
+        hidden = [s for s in weights_attr.GetTimeSamples() if times[0] <= s <= times[-1] and s not in written]
+        if hidden:
+            _log.warning(
+                "%s: %s.blendShapeWeights has %d input samples between the written times (e.g. %g); the "
+                "written samples hide them", where, anim_path, len(hidden), hidden[0],
+            )
+    write = _Write(anim_path.AppendProperty("blendShapeWeights"), Sdf.ValueTypeNames.FloatArray, cols, len(names),
+                   weights_attr)
+    return write, created
+
+
+_SCALAR_TYPES = (Sdf.ValueTypeNames.Float, Sdf.ValueTypeNames.Double, Sdf.ValueTypeNames.Half)
+_ARRAY_TYPES = (Sdf.ValueTypeNames.FloatArray, Sdf.ValueTypeNames.DoubleArray, Sdf.ValueTypeNames.HalfArray)
+
+
+def _spec_writes(stage: Usd.Stage, track: ParameterTrack, specs: Mapping[str, str]) -> list[_Write]:
+    """One write per attribute named in ``specs`` (for the track's columns), its elements grouped.
+
+    InputError for missing prims/attributes, instance proxies, an attribute named both whole and by element,
+    and types other than float/double/half scalars (whole) or arrays (by element).
+    """
+    where = stage_label(stage)
+    groups: dict[Sdf.Path, list[tuple[int | None, int]]] = {}
+    for name, spec in specs.items():
+        if name not in track.names:
+            continue
+        prop, idx = parse_attribute_spec(spec)
+        groups.setdefault(prop, []).append((idx, track.names.index(name)))
+    writes = []
+    for prop, entries in groups.items():
+        prim = _prim(stage, prop.GetPrimPath(), "parameter")
+        _check_not_instance_proxy(stage, prim)
+        attr = prim.GetAttribute(prop.name)
+        if not attr:
+            raise InputError(f"{where}: attribute {prop} not found (parameter spec)")
+        if any(i is None for i, _ in entries) and len(entries) > 1:
+            raise InputError(f"{where}: {prop} is named both whole and by element in specs")
+        if attr.GetTypeName() not in (_SCALAR_TYPES if entries[0][0] is None else _ARRAY_TYPES):
+            raise InputError(f"{where}: {prop} is {attr.GetTypeName()}, not a float parameter (or float array)")
+        writes.append(_Write(prop, attr.GetTypeName(), entries, None, attr))
+    return writes
+
+
+def _samples(where: str, write: _Write, values: np.ndarray, times: list[float]) -> list[tuple[float, object]]:
+    """[(time code, value)] for ``write`` at every row of ``values``. Arrays start from the composed input at
+    that time (blendShapeWeights: zeros where unauthored) so the elements the track does not drive are kept."""
+    prop, cols, n_total = write.prop, write.entries, write.n_total
+    if n_total is not None:  # blendShapeWeights: copy undriven channels from the composed input
+        q = Usd.AttributeQuery(write.attr) if write.attr else None
+        out = []
+        for i, t in enumerate(times):
+            base = q.Get(Usd.TimeCode(t)) if q is not None else None
+            full = np.zeros(n_total, np.float32) if base is None else np.array(base, np.float32)
+            if full.size != n_total:
+                raise InputError(f"{where}: {prop} has {full.size} values at time {t:g}, blendShapes has {n_total}")
+            for k, j in cols:
+                full[k] = values[i, j]
+            out.append((t, Vt.FloatArray.FromNumpy(full)))
+        return out
+    if cols[0][0] is None:
+        j = cols[0][1]
+        return [(t, float(values[i, j])) for i, t in enumerate(times)]
+    q = Usd.AttributeQuery(write.attr)
+    out = []
+    for i, t in enumerate(times):
+        base = q.Get(Usd.TimeCode(t))
+        if base is None:
+            raise InputError(f"{where}: {prop} has no value at time {t:g} to copy elements from")
+        arr = np.array(base, dtype=np.float64)
+        for k, j in cols:
+            if k >= arr.size:
+                raise InputError(f"{where}: {prop}[{k}] out of range ({arr.size} elements)")
+            arr[k] = values[i, j]
+        out.append((t, type(base)(arr.tolist())))
+    return out
+
+
 def write_parameters(
     layer: Sdf.Layer,
     stage: Usd.Stage,
@@ -490,107 +627,24 @@ def write_parameters(
     """
     where = stage_label(stage)
     specs = dict(specs or {})
-    values = track.values.copy()
-    if not np.all(np.isfinite(values)):
-        bad = np.argwhere(~np.isfinite(values))[0]
-        raise InputError(
-            f"write_parameters: value of {track.names[bad[1]]} at time {track.times[bad[0]]:g} is NaN or inf"
-        )
-    for name, (lo, hi) in (ranges or {}).items():
-        if name in track.names:
-            j = track.names.index(name)
-            values[:, j] = np.clip(values[:, j], lo, hi)
+    values = _checked_values(track, ranges)
     times = [float(t) for t in track.times]
 
-    # writes: (property path, type name, [(element index or None, track column)], array length or None, input attr)
-    anim_path, writes = None, []
+    anim_path, created, writes = None, None, []
     driven = [n for n in track.names if n not in specs]
     if target is not None and driven:
-        anim_prim, created_names = _animation_for_write(stage, target)
-        if anim_prim is not None:
-            _check_not_instance_proxy(stage, anim_prim)
-            anim_path = anim_prim.GetPath()
-            anim = UsdSkel.Animation(anim_prim)
-            names = [str(n) for n in (anim.GetBlendShapesAttr().Get() or [])]
-            weights_attr = anim.GetBlendShapeWeightsAttr()
-        else:
-            anim_path, names, weights_attr = created_names[0], created_names[1], None
-        index = {n: i for i, n in enumerate(names)}
-        unknown = [n for n in driven if n not in index]
-        if unknown:
-            raise InputError(
-                f"{where}: parameters {unknown} are neither blend shapes of {anim_path} nor given in specs"
-            )
-        cols = [(index[n], track.names.index(n)) for n in driven]
-        if weights_attr is not None and len(times):
-            written = set(times)
-            hidden = [s for s in weights_attr.GetTimeSamples() if times[0] <= s <= times[-1] and s not in written]
-            if hidden:
-                _log.warning(
-                    "%s: %s.blendShapeWeights has %d input samples between the written times (e.g. %g); the "
-                    "written samples hide them", where, anim_path, len(hidden), hidden[0],
-                )
-        writes.append((anim_path.AppendProperty("blendShapeWeights"), Sdf.ValueTypeNames.FloatArray,
-                       cols, len(names), weights_attr))
+        weights, created = _weights_write(stage, target, track, driven, times)
+        anim_path = weights.prop.GetPrimPath()
+        writes.append(weights)
     elif driven:
         raise InputError(f"write_parameters: no target given for parameters {driven} and no specs for them")
-
-    spec_groups: dict[Sdf.Path, list[tuple[int | None, int]]] = {}
-    for name, spec in specs.items():
-        if name not in track.names:
-            continue
-        prop, idx = parse_attribute_spec(spec)
-        spec_groups.setdefault(prop, []).append((idx, track.names.index(name)))
-    for prop, entries in spec_groups.items():
-        prim = _prim(stage, prop.GetPrimPath(), "parameter")
-        _check_not_instance_proxy(stage, prim)
-        attr = prim.GetAttribute(prop.name)
-        if not attr:
-            raise InputError(f"{where}: attribute {prop} not found (parameter spec)")
-        if any(i is None for i, _ in entries) and len(entries) > 1:
-            raise InputError(f"{where}: {prop} is named both whole and by element in specs")
-        scalar_types = (Sdf.ValueTypeNames.Float, Sdf.ValueTypeNames.Double, Sdf.ValueTypeNames.Half)
-        array_types = (Sdf.ValueTypeNames.FloatArray, Sdf.ValueTypeNames.DoubleArray, Sdf.ValueTypeNames.HalfArray)
-        if attr.GetTypeName() not in (scalar_types if entries[0][0] is None else array_types):
-            raise InputError(f"{where}: {prop} is {attr.GetTypeName()}, not a float parameter (or float array)")
-        writes.append((prop, attr.GetTypeName(), entries, None, attr))
+    writes += _spec_writes(stage, track, specs)
 
     # Compute every sample from the composed input first, then author them all in one change block.
-    samples: list[tuple[Sdf.Path, Sdf.ValueTypeName, list]] = []
-    create = False
-    for prop, type_name, cols, n_total, attr in writes:
-        out = []
-        if n_total is not None:  # blendShapeWeights: copy undriven channels from the composed input
-            create = create or attr is None
-            q = Usd.AttributeQuery(attr) if attr else None
-            for i, t in enumerate(times):
-                base = q.Get(Usd.TimeCode(t)) if q is not None else None
-                full = np.zeros(n_total, np.float32) if base is None else np.array(base, np.float32)
-                if full.size != n_total:
-                    raise InputError(f"{where}: {prop} has {full.size} values at time {t:g}, blendShapes has {n_total}")
-                for k, j in cols:
-                    full[k] = values[i, j]
-                out.append((t, Vt.FloatArray.FromNumpy(full)))
-        elif cols[0][0] is None:
-            j = cols[0][1]
-            out = [(t, float(values[i, j])) for i, t in enumerate(times)]
-        else:
-            q = Usd.AttributeQuery(attr)
-            for i, t in enumerate(times):
-                base = q.Get(Usd.TimeCode(t))
-                if base is None:
-                    raise InputError(f"{where}: {prop} has no value at time {t:g} to copy elements from")
-                arr = np.array(base, dtype=np.float64)
-                for k, j in cols:
-                    if k >= arr.size:
-                        raise InputError(f"{where}: {prop}[{k}] out of range ({arr.size} elements)")
-                    arr[k] = values[i, j]
-                out.append((t, type(base)(arr.tolist())))
-        samples.append((prop, type_name, out))
-
+    samples = [(w.prop, w.type_name, _samples(where, w, values, times)) for w in writes]
     with Sdf.ChangeBlock():
-        if create:
-            _define_animation(layer, stage, anim_path, names)
+        if created is not None:
+            _define_animation(layer, stage, *created)
         for prop, type_name, out in samples:
             prim_spec = Sdf.CreatePrimInLayer(layer, prop.GetPrimPath())
             if not layer.GetAttributeAtPath(prop):
@@ -602,7 +656,7 @@ def write_parameters(
 
 def _animation_for_write(stage: Usd.Stage, target):
     """(existing SkelAnimation prim, None) or (None, (path to create, blendShapes names))."""
-    anim = _resolve_animation(stage, target)
+    anim = resolve_animation(stage, target)
     if anim is not None:
         return anim, None
     prim = _prim(stage, target, "character")
