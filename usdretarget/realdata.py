@@ -26,10 +26,14 @@ import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from usdretarget.errors import InputError
+
+if TYPE_CHECKING:
+    from usdretarget.usd.rigs import BlendShapeRig
 
 log = logging.getLogger("usdretarget.realdata")
 
@@ -196,6 +200,191 @@ def _write_anim(stage, path: str, names, times, values) -> None:
         attr.Set(Vt.FloatArray.FromNumpy(row), float(t))
 
 
+@dataclass
+class _Inputs:
+    """The prepared takes and the draw: target names (52,), the ICT rig and marker vertex ids (M,), the label,
+    pose and test takes, and rows of them: label_rows (n_labels,), unl_src / unl_tgt (n_unlabeled,) and
+    perf_rows (N,) the performance window's rows of the test take."""
+
+    names: tuple[str, ...]
+    rig: BlendShapeRig
+    ids: np.ndarray
+    lab: TakeData
+    pose: TakeData
+    test: TakeData
+    label_rows: np.ndarray
+    unl_src: np.ndarray
+    unl_tgt: np.ndarray
+    perf_rows: np.ndarray
+
+
+def _prepare(root: Path, test_take: str, *, n_labels, max_labels, n_unlabeled, draw, seed, performance,
+             noise_m) -> _Inputs:
+    """Load the three takes like the benchmark and draw the labelled, unlabelled and performance rows."""
+    names = target_names(root)
+    rig, ids = ict_markers(root)
+    lab = load_take(root, LABEL_TAKE, rig, ids, names, noise_m=noise_m)
+    pose = load_take(root, POSE_TAKE, rig, ids, names, noise_m=noise_m)
+    test = load_take(root, test_take, rig, ids, names, noise_m=noise_m)
+    if not 0 < n_labels <= max_labels:
+        raise InputError(f"n_labels must be in [1, {max_labels}] (got {n_labels})")
+    label_rows, unl_src, unl_tgt = make_draw(
+        lab.curves.shape[0], test.curves.shape[0], pose.curves.shape[0], draw=draw, max_labels=max_labels,
+        n_unlabeled=n_unlabeled, seed=seed,
+    )
+    perf_rows = np.arange(test.curves.shape[0])[performance]
+    if perf_rows.size < 2:
+        raise InputError(f"performance {performance} selects {perf_rows.size} frames of {test_take}")
+    return _Inputs(names, rig, ids, lab, pose, test, label_rows[:n_labels], unl_src, unl_tgt, perf_rows)
+
+
+@dataclass
+class _Capture:
+    """The actor's marker set: times (T,) stage time codes of the three blocks, points (T, M, 3) meters,
+    valid (T, M), marker_names (M,) and the rigid ones."""
+
+    times: np.ndarray
+    points: np.ndarray
+    valid: np.ndarray
+    marker_names: list[str]
+    rigid_names: tuple[str, ...] = ()
+
+
+def _virtual_capture(d: _Inputs) -> _Capture:
+    """The benchmark's markers in three blocks: labelled frames at LABEL_START.., unlabelled test frames at
+    UNLABELED_START.., the performance at PERFORMANCE_START.. with the take's real timing (FPS time codes)."""
+    times = np.concatenate([
+        LABEL_START + np.arange(d.label_rows.size),
+        UNLABELED_START + np.arange(d.unl_src.size),
+        PERFORMANCE_START + (d.test.times_s[d.perf_rows] - d.test.times_s[d.perf_rows[0]]) * FPS,
+    ])
+    X = np.vstack([d.lab.markers[d.label_rows], d.test.markers[d.unl_src], d.test.markers[d.perf_rows]])
+    M = d.ids.size
+    points = X.reshape(-1, M, 3)
+    marker_names = [f"landmark{k:02d}" for k in range(68)] + [f"face{k:02d}" for k in range(M - 68)]
+    return _Capture(times, points, np.ones(points.shape[:2], dtype=bool), marker_names)
+
+
+def _add_rigid_markers(cap: _Capture, d: _Inputs, root: Path, n_rigid: int, noise_m: float, rng) -> None:
+    """Append ``n_rigid`` markers on ICT's ``facedata:rigidVertices`` (farthest-point sampled, noisy, flagged
+    rigid) to every frame of ``cap``."""
+    from usdretarget.usd.virtual_markers import farthest_point_sample, marker_trajectories, vertex_set
+
+    rig = d.rig
+    ict_stage = _open(root / ICT_RIG)
+    rigid_ids = np.setdiff1d(vertex_set(ict_stage, rig.mesh_path, "facedata:rigidVertices"), d.ids)
+    rigid_ids = farthest_point_sample(rig.neutral, n_rigid, candidates=rigid_ids)
+    W = np.vstack([d.lab.ict_weights[d.label_rows], d.test.ict_weights[d.unl_src], d.test.ict_weights[d.perf_rows]])
+    R = marker_trajectories(rig.neutral, rig.offsets, W, rigid_ids) * float(rig.meters_per_unit)
+    R = R + rng.normal(scale=noise_m, size=R.shape)
+    cap.points = np.concatenate([cap.points, R], axis=1)
+    cap.valid = np.ones(cap.points.shape[:2], dtype=bool)
+    cap.rigid_names = tuple(f"rigid{k:02d}" for k in range(n_rigid))
+    cap.marker_names += list(cap.rigid_names)
+
+
+def _add_head_motion(cap: _Capture, d: _Inputs, rotation_deg: float, translation_m: float, rng) -> None:
+    """Move every marker of ``cap`` rigidly with a smooth head motion about the markers' centroid."""
+    from usdretarget.usd.virtual_markers import apply_transforms, head_motion
+
+    if len(cap.rigid_names) < 3:
+        raise InputError("head motion needs n_rigid >= 3 rigid markers for the graph to stabilise the head")
+    pivot = d.rig.neutral[d.ids].mean(0) * float(d.rig.meters_per_unit)
+    H = head_motion(cap.times / FPS, rotation_deg=rotation_deg, translation_m=translation_m,
+                    pivot_m=pivot, random_state=rng.integers(2**32))
+    cap.points = apply_transforms(cap.points, H)
+
+
+def _add_occlusion(cap: _Capture, n_perf: int, rate_hz: float, duration_s: float, rng) -> None:
+    """Occlusion bursts in the last ``n_perf`` frames (the performance): invalid there, points 0."""
+    from usdretarget.usd.virtual_markers import occlusion_mask
+
+    cap.valid[-n_perf:] = occlusion_mask(n_perf, cap.points.shape[1], rate_hz=rate_hz, mean_duration_s=duration_s,
+                                         frame_rate=FPS, random_state=rng.integers(2**32))
+    cap.points = np.where(cap.valid[:, :, None], cap.points, 0.0)
+
+
+def _write_actor(out: Path, cap: _Capture, test_take: str) -> None:
+    """actor.usdc (centimetres): ``cap`` as the marker set MARKERS_PATH."""
+    from usdretarget.usd.markers import MarkerSet, write_markers
+
+    actor = _new_stage(out / "actor.usdc", f"Virtual markers on the ICT face: labelled frames of {LABEL_TAKE} at "
+                       f"{LABEL_START:g}.., unlabelled frames of {test_take} at {UNLABELED_START:g}.., the "
+                       f"performance ({test_take}) at {PERFORMANCE_START:g}..", 0.01)
+    actor.SetDefaultPrim(actor.DefinePrim("/Actor", "Xform"))
+    actor.SetStartTimeCode(float(cap.times[0]))
+    actor.SetEndTimeCode(float(cap.times[-1]))
+    ms = MarkerSet(names=tuple(cap.marker_names), points=cap.points, valid=cap.valid, times=cap.times,
+                   time_codes_per_second=FPS, prim_path=MARKERS_PATH, rigid_names=cap.rigid_names, capture_rate=FPS,
+                   source=f"virtual markers, facedata {test_take}")
+    write_markers(actor.GetRootLayer(), MARKERS_PATH, ms, meters_per_unit=0.01)
+    actor.GetRootLayer().Save()
+
+
+def _write_character(out: Path, root: Path, d: _Inputs) -> str:
+    """character.usdc: the MakeHuman head by reference, the pose library (label poses at 1..) and the existing
+    animation (pose-take poses at 1..). Returns the character's SkelAnimation path."""
+    from pxr import Sdf
+
+    char = _new_stage(out / "character.usdc", "The MakeHuman head (referenced from facedata), its pose library "
+                      f"(label poses of {LABEL_TAKE}) and existing animation ({POSE_TAKE} poses).", 0.1)
+    prim = char.DefinePrim(CHARACTER_PATH, "SkelRoot")
+    char.SetDefaultPrim(prim)
+    rig_file = os.path.relpath(root / MH_RIG, out)
+    prim.GetReferences().AddReference(Sdf.Reference(rig_file, Sdf.Path("/MakeHumanHead")))
+    char.DefinePrim("/Library", "Scope")
+    _write_anim(char, POSES_PATH, d.names, 1.0 + np.arange(d.label_rows.size), d.lab.curves[d.label_rows])
+    _write_anim(char, PREVIOUS_PATH, d.names, 1.0 + np.arange(d.unl_tgt.size), d.pose.curves[d.unl_tgt])
+    char.GetRootLayer().Save()
+    return f"{CHARACTER_PATH}/Skel/Anim"
+
+
+def _write_correspondences(out: Path, d: _Inputs) -> None:
+    """correspondences.usda: one RetargetLabel per labelled pair and the two unlabelled sources of the draw."""
+    from pxr import Sdf
+
+    label_rows = d.label_rows
+    corr = _new_stage(out / "correspondences.usda", f"{label_rows.size} labelled pairs ({LABEL_TAKE} frames <-> "
+                      "pose-library poses) and the unlabelled sources of the draw.", 0.1)
+    corr.SetDefaultPrim(corr.DefinePrim("/Correspondences", "Scope"))
+    for i in range(label_rows.size):
+        p = corr.DefinePrim(f"/Correspondences/Label_{i + 1:02d}", "RetargetLabel")
+        p.CreateRelationship("source").SetTargets([Sdf.Path(MARKERS_PATH)])
+        p.CreateAttribute("sourceTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(LABEL_START + i))
+        p.CreateRelationship("poseAnimation").SetTargets([Sdf.Path(POSES_PATH)])
+        p.CreateAttribute("poseTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(1.0 + i))
+        p.SetCustomDataByKey("facedata:row", int(label_rows[i]))
+    for name, src, start, count in (("Performance", MARKERS_PATH, UNLABELED_START, d.unl_src.size),
+                                    ("PreviousShot", PREVIOUS_PATH, 1.0, d.unl_tgt.size)):
+        p = corr.DefinePrim(f"/Correspondences/{name}", "RetargetUnlabeledSource")
+        p.CreateRelationship("source").SetTargets([Sdf.Path(src)])
+        p.CreateAttribute("startTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(start))
+        p.CreateAttribute("endTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(start + count - 1))
+        p.CreateAttribute("sampleCount", Sdf.ValueTypeNames.Int).Set(0)
+    corr.GetRootLayer().Save()
+
+
+def _write_graph(out: Path, anim_path: str, settings: dict, *, stabilize: bool) -> None:
+    """graph.usda: the standard retarget graph (see :func:`_author_graph`) with the model ``settings``."""
+    graph = _new_stage(out / "graph.usda", "Retarget graph of the real-data shot.", 0.1)
+    _author_graph(graph, anim_path=anim_path, stabilize=stabilize, **settings)
+    graph.SetDefaultPrim(graph.GetPrimAtPath(GRAPH_PATH))
+    graph.GetRootLayer().Save()
+
+
+def _write_shot(out: Path, times: np.ndarray, test_take: str, facedata_info: dict) -> None:
+    """shot.usda: the root layer sublayering the graph, correspondences, actor and character layers; the
+    build settings in its customLayerData ``facedata``."""
+    shot = _new_stage(out / "shot.usda", f"Real-data shot: {test_take} virtual markers on the ICT face retargeted "
+                      "onto the MakeHuman head. Run `usdretarget run shot.usda`.", 0.1)
+    shot.SetStartTimeCode(float(times[0]))
+    shot.SetEndTimeCode(float(times[-1]))
+    shot.GetRootLayer().defaultPrim = CHARACTER_PATH.strip("/")
+    shot.GetRootLayer().subLayerPaths = ["./graph.usda", "./correspondences.usda", "./actor.usdc", "./character.usdc"]
+    shot.GetRootLayer().customLayerData = {"facedata": facedata_info}
+    shot.GetRootLayer().Save()
+
+
 def build_real_shot(
     out_dir: str | Path,
     *,
@@ -230,149 +419,49 @@ def build_real_shot(
     performance block (``occlusion_rate_hz`` per marker, mean ``occlusion_duration_s``; labelled and unlabelled
     frames stay complete because training needs every marker). One seed (``seed + draw``) draws them all.
     """
-    from pxr import Sdf
-
-    from usdretarget.usd.markers import MarkerSet, write_markers
-
     root = facedata_root(facedata)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    names = target_names(root)
-    rig, ids = ict_markers(root)
-    lab = load_take(root, LABEL_TAKE, rig, ids, names, noise_m=noise_m)
-    pose = load_take(root, POSE_TAKE, rig, ids, names, noise_m=noise_m)
-    test = load_take(root, test_take, rig, ids, names, noise_m=noise_m)
-    if not 0 < n_labels <= max_labels:
-        raise InputError(f"n_labels must be in [1, {max_labels}] (got {n_labels})")
-    label_rows, unl_src, unl_tgt = make_draw(
-        lab.curves.shape[0], test.curves.shape[0], pose.curves.shape[0], draw=draw, max_labels=max_labels,
-        n_unlabeled=n_unlabeled, seed=seed,
-    )
-    label_rows = label_rows[:n_labels]
-    perf_rows = np.arange(test.curves.shape[0])[performance]
-    if perf_rows.size < 2:
-        raise InputError(f"performance {performance} selects {perf_rows.size} frames of {test_take}")
-    M = ids.size
+    d = _prepare(root, test_take, n_labels=n_labels, max_labels=max_labels, n_unlabeled=n_unlabeled, draw=draw,
+                 seed=seed, performance=performance, noise_m=noise_m)
+    perf_rows, n_perf = d.perf_rows, d.perf_rows.size
 
-    # ---- actor: one marker set, three blocks
-    times = np.concatenate([
-        LABEL_START + np.arange(label_rows.size),
-        UNLABELED_START + np.arange(unl_src.size),
-        PERFORMANCE_START + (test.times_s[perf_rows] - test.times_s[perf_rows[0]]) * FPS,
-    ])
-    X = np.vstack([lab.markers[label_rows], test.markers[unl_src], test.markers[perf_rows]])
-    points = X.reshape(-1, M, 3)
-    valid = np.ones(points.shape[:2], dtype=bool)
-    marker_names = [f"landmark{k:02d}" for k in range(68)] + [f"face{k:02d}" for k in range(M - 68)]
-    rigid_names: tuple[str, ...] = ()
-    rng = np.random.default_rng([seed + draw, 4])
+    cap = _virtual_capture(d)
+    rng = np.random.default_rng([seed + draw, 4])  # one stream, drawn in this order: rigid, head, occlusion
     if n_rigid:
-        from usdretarget.usd.virtual_markers import farthest_point_sample, marker_trajectories, vertex_set
-
-        ict_stage = _open(root / ICT_RIG)
-        rigid_ids = np.setdiff1d(vertex_set(ict_stage, rig.mesh_path, "facedata:rigidVertices"), ids)
-        rigid_ids = farthest_point_sample(rig.neutral, n_rigid, candidates=rigid_ids)
-        W = np.vstack([lab.ict_weights[label_rows], test.ict_weights[unl_src], test.ict_weights[perf_rows]])
-        R = marker_trajectories(rig.neutral, rig.offsets, W, rigid_ids) * float(rig.meters_per_unit)
-        R = R + rng.normal(scale=noise_m, size=R.shape)
-        points = np.concatenate([points, R], axis=1)
-        valid = np.ones(points.shape[:2], dtype=bool)
-        rigid_names = tuple(f"rigid{k:02d}" for k in range(n_rigid))
-        marker_names += list(rigid_names)
+        _add_rigid_markers(cap, d, root, n_rigid, noise_m, rng)
     if head_rotation_deg > 0 or head_translation_m > 0:
-        from usdretarget.usd.virtual_markers import apply_transforms, head_motion
-
-        if len(rigid_names) < 3:
-            raise InputError("head motion needs n_rigid >= 3 rigid markers for the graph to stabilise the head")
-        pivot = rig.neutral[ids].mean(0) * float(rig.meters_per_unit)
-        H = head_motion(times / FPS, rotation_deg=head_rotation_deg, translation_m=head_translation_m,
-                        pivot_m=pivot, random_state=rng.integers(2**32))
-        points = apply_transforms(points, H)
+        _add_head_motion(cap, d, head_rotation_deg, head_translation_m, rng)
     if occlusion_rate_hz > 0:
-        from usdretarget.usd.virtual_markers import occlusion_mask
+        _add_occlusion(cap, n_perf, occlusion_rate_hz, occlusion_duration_s, rng)
+    _write_actor(out, cap, test_take)
+    anim_path = _write_character(out, root, d)
+    _write_correspondences(out, d)
 
-        n_perf = perf_rows.size
-        valid[-n_perf:] = occlusion_mask(n_perf, points.shape[1], rate_hz=occlusion_rate_hz,
-                                         mean_duration_s=occlusion_duration_s, frame_rate=FPS,
-                                         random_state=rng.integers(2**32))
-        points = np.where(valid[:, :, None], points, 0.0)
-    actor = _new_stage(out / "actor.usdc", f"Virtual markers on the ICT face: labelled frames of {LABEL_TAKE} at "
-                       f"{LABEL_START:g}.., unlabelled frames of {test_take} at {UNLABELED_START:g}.., the "
-                       f"performance ({test_take}) at {PERFORMANCE_START:g}..", 0.01)
-    actor.SetDefaultPrim(actor.DefinePrim("/Actor", "Xform"))
-    actor.SetStartTimeCode(float(times[0]))
-    actor.SetEndTimeCode(float(times[-1]))
-    ms = MarkerSet(names=tuple(marker_names), points=points, valid=valid, times=times, time_codes_per_second=FPS,
-                   prim_path=MARKERS_PATH, rigid_names=rigid_names, capture_rate=FPS,
-                   source=f"virtual markers, facedata {test_take}")
-    write_markers(actor.GetRootLayer(), MARKERS_PATH, ms, meters_per_unit=0.01)
-    actor.GetRootLayer().Save()
-
-    # ---- character: the MakeHuman head by reference, pose library, existing animation
-    char = _new_stage(out / "character.usdc", "The MakeHuman head (referenced from facedata), its pose library "
-                      f"(label poses of {LABEL_TAKE}) and existing animation ({POSE_TAKE} poses).", 0.1)
-    prim = char.DefinePrim(CHARACTER_PATH, "SkelRoot")
-    char.SetDefaultPrim(prim)
-    rig_file = os.path.relpath(root / MH_RIG, out)
-    prim.GetReferences().AddReference(Sdf.Reference(rig_file, Sdf.Path("/MakeHumanHead")))
-    char.DefinePrim("/Library", "Scope")
-    _write_anim(char, POSES_PATH, names, 1.0 + np.arange(label_rows.size), lab.curves[label_rows])
-    _write_anim(char, PREVIOUS_PATH, names, 1.0 + np.arange(unl_tgt.size), pose.curves[unl_tgt])
-    char.GetRootLayer().Save()
-    anim_path = f"{CHARACTER_PATH}/Skel/Anim"
-
-    # ---- correspondences
-    corr = _new_stage(out / "correspondences.usda", f"{label_rows.size} labelled pairs ({LABEL_TAKE} frames <-> "
-                      "pose-library poses) and the unlabelled sources of the draw.", 0.1)
-    corr.SetDefaultPrim(corr.DefinePrim("/Correspondences", "Scope"))
-    for i in range(label_rows.size):
-        p = corr.DefinePrim(f"/Correspondences/Label_{i + 1:02d}", "RetargetLabel")
-        p.CreateRelationship("source").SetTargets([Sdf.Path(MARKERS_PATH)])
-        p.CreateAttribute("sourceTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(LABEL_START + i))
-        p.CreateRelationship("poseAnimation").SetTargets([Sdf.Path(POSES_PATH)])
-        p.CreateAttribute("poseTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(1.0 + i))
-        p.SetCustomDataByKey("facedata:row", int(label_rows[i]))
-    for name, src, start, count in (("Performance", MARKERS_PATH, UNLABELED_START, unl_src.size),
-                                    ("PreviousShot", PREVIOUS_PATH, 1.0, unl_tgt.size)):
-        p = corr.DefinePrim(f"/Correspondences/{name}", "RetargetUnlabeledSource")
-        p.CreateRelationship("source").SetTargets([Sdf.Path(src)])
-        p.CreateAttribute("startTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(start))
-        p.CreateAttribute("endTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(start + count - 1))
-        p.CreateAttribute("sampleCount", Sdf.ValueTypeNames.Int).Set(0)
-    corr.GetRootLayer().Save()
-
-    # ---- graph (the standard nodes; no head stabilisation: virtual markers have no head motion)
-    graph = _new_stage(out / "graph.usda", "Retarget graph of the real-data shot.", 0.1)
-    _author_graph(graph, anim_path=anim_path, random_state=seed + draw, latent_dim=latent_dim,
-                  n_neighbors=n_neighbors, n_unlabeled=n_unlabeled, max_iter=max_iter, mode=mode,
-                  stabilize=bool(rigid_names))
-    graph.SetDefaultPrim(graph.GetPrimAtPath(GRAPH_PATH))
-    graph.GetRootLayer().Save()
-
-    shot = _new_stage(out / "shot.usda", f"Real-data shot: {test_take} virtual markers on the ICT face retargeted "
-                      "onto the MakeHuman head. Run `usdretarget run shot.usda`.", 0.1)
-    shot.SetStartTimeCode(float(times[0]))
-    shot.SetEndTimeCode(float(times[-1]))
-    shot.GetRootLayer().defaultPrim = CHARACTER_PATH.strip("/")
-    shot.GetRootLayer().subLayerPaths = ["./graph.usda", "./correspondences.usda", "./actor.usdc", "./character.usdc"]
-    shot.GetRootLayer().customLayerData = {"facedata": {
-        "testTake": test_take, "labelTake": LABEL_TAKE, "poseTake": POSE_TAKE, "nLabels": int(label_rows.size),
+    settings = {"max_iter": max_iter, "latent_dim": latent_dim, "n_neighbors": n_neighbors, "mode": mode,
+                "random_state": seed + draw, "n_unlabeled": n_unlabeled}
+    _write_graph(out, anim_path, settings, stabilize=bool(cap.rigid_names))
+    _write_shot(out, cap.times, test_take, {
+        "testTake": test_take, "labelTake": LABEL_TAKE, "poseTake": POSE_TAKE, "nLabels": int(d.label_rows.size),
         "nUnlabeled": int(n_unlabeled), "draw": int(draw), "seed": int(seed), "noiseM": float(noise_m),
-        "performanceFirstRow": int(perf_rows[0]), "performanceFrames": int(perf_rows.size), "rigidMarkers": int(n_rigid),
+        "performanceFirstRow": int(perf_rows[0]), "performanceFrames": int(n_perf), "rigidMarkers": int(n_rigid),
         "headRotationDeg": float(head_rotation_deg), "headTranslationM": float(head_translation_m),
-        "occlusionRateHz": float(occlusion_rate_hz)}}
-    shot.GetRootLayer().Save()
+        "occlusionRateHz": float(occlusion_rate_hz)})
 
-    scored = ~np.isin(perf_rows, unl_src)
+    return _real_shot(out, test_take, d, cap, anim_path, settings)
+
+
+def _real_shot(out: Path, test_take: str, d: _Inputs, cap: _Capture, anim_path: str, settings: dict) -> RealShot:
+    """What the shot holds; the performance is the last N = len(perf_rows) frames of the marker set."""
+    perf_rows, n_perf = d.perf_rows, d.perf_rows.size
     return RealShot(
-        folder=out, shot=out / "shot.usda", test_take=test_take, target_names=names, marker_ids=ids,
-        performance_times=times[-perf_rows.size:], performance_rows=perf_rows, truth=test.curves[perf_rows],
-        scored=scored, label_rows=label_rows, unlabeled_source_rows=unl_src, unlabeled_target_rows=unl_tgt,
-        character_anim=anim_path,
-        marker_names=tuple(marker_names), valid=valid[-perf_rows.size:],
-        mean_pose=np.vstack([lab.curves[label_rows], pose.curves[unl_tgt]]).mean(axis=0),
-        settings={"max_iter": max_iter, "latent_dim": latent_dim, "n_neighbors": n_neighbors, "mode": mode,
-                  "random_state": seed + draw, "n_unlabeled": n_unlabeled},
+        folder=out, shot=out / "shot.usda", test_take=test_take, target_names=d.names, marker_ids=d.ids,
+        performance_times=cap.times[-n_perf:], performance_rows=perf_rows, truth=d.test.curves[perf_rows],
+        scored=~np.isin(perf_rows, d.unl_src), label_rows=d.label_rows, unlabeled_source_rows=d.unl_src,
+        unlabeled_target_rows=d.unl_tgt, character_anim=anim_path,
+        marker_names=tuple(cap.marker_names), valid=cap.valid[-n_perf:],
+        mean_pose=np.vstack([d.lab.curves[d.label_rows], d.pose.curves[d.unl_tgt]]).mean(axis=0),
+        settings=settings,
     )
 
 
