@@ -11,7 +11,8 @@ The paper's evaluation set-up on real recordings, as a complete USD shot:
 * labelled pairs: frames of ``alex_rom_3`` (markers) with their curves as poses of a pose library;
 * unlabelled data: frames of the test take (markers) and poses of ``alex_rom_4`` (existing character animation);
   the random draw is the benchmark's ``make_draws`` (same seed -> same frames);
-* the graph: the standard retarget nodes without head stabilisation (the virtual markers have no head motion).
+* the graph: the standard retarget nodes, without head stabilisation unless rigid markers are added (by default
+  the virtual markers have no head motion).
 
 Everything lives in one marker set ``/Actor/Markers`` (30 fps time codes), in three blocks: the labelled frames
 at 1001.., the unlabelled test frames at 2001.., and the performance window (real timing from the take's
