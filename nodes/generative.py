@@ -16,7 +16,7 @@ import numpy as np
 
 from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port
-from usdretarget_nodes.mapping import FrameLatents, SourceMap, _model_columns
+from usdretarget_nodes.mapping import CompletePose, FrameLatents, SourceMap, _model_columns
 
 log = logging.getLogger("usdretarget.nodes.generative")
 
@@ -162,7 +162,7 @@ class FitLinearMap(Node):
              doc="'range': weight channels by their unit-free relevance; 'none': all alike"),
         Port("noise", "double", -1.0, doc="σ² in meters² (negative: leave-one-out, with tau)"),
         Port("tau", "double", -1.0, doc="prior scale of the map (negative: leave-one-out, with noise)"),
-        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory"),
+        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory", suffixes=(".usda", ".usdc", ".usd"), output_file=True),
     )
     outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter (generative family)"),)
 
@@ -203,9 +203,7 @@ class FitLinearMap(Node):
         ctx.report("training", f"{tg.Yn_l.shape[0]} labels + {ms.index_x.size} / {tg.index_y.size} unlabelled, "
                    f"generative: noise {nz:.3g} m², tau {ta:.3g}")
         if modelPath:
-            from usdretarget.usd.model_io import save_retargeter
-
-            save_retargeter(modelPath, r, input_hash=self.key, meters_per_unit=1.0)
+            ctx.save_model(modelPath, r, input_hash=self.key, meters_per_unit=1.0)
             ctx.report("files", [modelPath])
         return {"model": r}
 
@@ -235,7 +233,7 @@ class GenerativeSourceMap(Node):
         Port("temporalSigma", "double", -1.0, doc="offline smoothness, standardised target units per second "
                                                   "(negative: the model's temporal_sigma)"),
         Port("writeCleaned", "bool", True, doc="write the cleaned markers"),
-        Port("cleanedPath", "token", "", doc="prim of the cleaned markers (default <markers>Cleaned)"),
+        Port("cleanedPath", "token", "", doc="prim of the cleaned markers (default <markers>Cleaned)", generated_prim=True),
     )
     outputs = (
         Port("latents", "GenerativeLatents"),
@@ -313,6 +311,8 @@ class GenerativeCompletePose(Node):
         Port("knownValues", "double[]", (), doc="their values (parameter units), same order"),
     )
     outputs = (Port("pose", "ParameterTrack", doc="one row: every parameter (known ones kept exactly)"),)
+
+    check = CompletePose.check
 
     def compute(self, ctx, model, knownNames, knownValues):
         from usdretarget.model.generative_steps import complete_pose_generative

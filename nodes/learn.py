@@ -125,7 +125,7 @@ class TrainSGPLVM(Node):
         Port("theta3Max", "double", 1e4, doc="bound of each GP's noise precision (normalised units)"),
         Port("priorWeight", "double", 1.0, doc="weight of the LLE prior in the energy (1 = the paper; 0 = 'auto', "
                                                "dx + dy)"),
-        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory"),
+        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory", suffixes=(".usda", ".usdc", ".usd"), output_file=True),
     )
     outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter"),)
 
@@ -181,10 +181,8 @@ class TrainSGPLVM(Node):
         ctx.report("training", f"{sel.n_labeled} labels + {sel.index_x.size} / {sel.index_y.size} unlabelled, "
                    f"{model.n_iter} iterations in {seconds:.1f} s")
         if modelPath:
-            from usdretarget.usd.model_io import save_retargeter
-
-            save_retargeter(modelPath, r, input_hash=self.key, meters_per_unit=1.0,
-                            source_names=r.normalizer_x_.names, target_names=r.normalizer_y_.names)
+            ctx.save_model(modelPath, r, input_hash=self.key, meters_per_unit=1.0,
+                           source_names=r.normalizer_x_.names, target_names=r.normalizer_y_.names)
             ctx.report("files", [modelPath])
         return {"model": r}
 
@@ -194,7 +192,7 @@ class LoadModel(Node):
     version = 1
     doc = "A trained model from a model layer (train once, map many shots)."
     reads_scene = True  # its key covers the model's content
-    inputs = (Port("modelPath", "asset", required=True, doc="model layer written by TrainSGPLVM"),)
+    inputs = (Port("modelPath", "asset", required=True, doc="model layer written by TrainSGPLVM", suffixes=(".usda", ".usdc", ".usd")),)
     outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter"),)
 
     def compute(self, ctx, modelPath):

@@ -75,7 +75,7 @@ class SourceMap(Node):
         Port("sigmaT", "double", -1.0, doc="temporal smoothness, stage units per second (negative: 3 normalised "
                                            "units per second; inf: none)"),
         Port("writeCleaned", "bool", True, doc="write the cleaned markers"),
-        Port("cleanedPath", "token", "", doc="prim of the cleaned markers (default <markers>Cleaned)"),
+        Port("cleanedPath", "token", "", doc="prim of the cleaned markers (default <markers>Cleaned)", generated_prim=True),
     )
     outputs = (
         Port("latents", "FrameLatents"),
@@ -171,6 +171,25 @@ class CompletePose(Node):
         Port("logvarWeight", "double", 1.0, doc="weight of the predictive log-variance term"),
     )
     outputs = (Port("pose", "ParameterTrack", doc="one row: every parameter (known ones kept exactly)"),)
+
+    def check(self, ctx, inputs):
+        """knownNames/knownValues agree in length and name parameters of the model (or of the character it is
+        trained on), before anything computes."""
+        if inputs.get("knownNames") is None or inputs.get("knownValues") is None:
+            return  # connected to a node that has not run yet: checked in compute
+        names, values = list(inputs["knownNames"]), np.asarray(inputs["knownValues"], float).reshape(-1)
+        if len(names) != values.size:
+            raise InputError(f"{self.prim_path}: {len(names)} knownNames but {values.size} knownValues")
+        known = ctx.upstream(self.prim_path, "RetargetModel", "TrainingData", "CharacterSpec")
+        if not names or not known:
+            return
+        first = known[0]
+        params = getattr(getattr(first, "normalizer_y_", None), "names", None) or getattr(
+            first, "target_names", None) or getattr(first, "names", ())
+        unknown = [n for n in names if n not in tuple(params)]
+        if unknown:
+            raise InputError(f"{self.prim_path}.inputs:knownNames: {unknown} are not parameters of the model "
+                             f"(parameters: {', '.join(params)})")
 
     def compute(self, ctx, model, knownNames, knownValues, logvarWeight):
         from usdretarget.model.posing import complete_pose

@@ -66,6 +66,15 @@ class Node:
         """Return a dict with one value per output port.  ``ctx`` is the :class:`~usdretarget.graph.EvalContext`."""
         raise NotImplementedError(f"{type(self).__name__}.compute")
 
+    def check(self, ctx: Any, inputs: dict[str, Any]) -> None:
+        """Refuse bad inputs before anything computes: raise InputError naming ``<prim>.inputs:<name>``.
+
+        Called by the engine for every node after validation and after the scene readers ran, before any compute
+        (the port declarations' own checks, e.g. an asset's suffixes, have run already). ``inputs``: every input's
+        resolved value (defaults included); a connected input holds the upstream value when that node already
+        ran (scene readers), else None. ``ctx.upstream(self.prim_path, "TrainingData", ...)`` gives the values of
+        that type that already-run ancestors produced. The default accepts everything."""
+
     def lookup(self, ctx: Any, key: str, **literals: Any) -> dict[str, Any] | None:
         """A persistent cache hook: return outputs stored under ``key`` (for example a model layer whose stored
         input hash equals ``key``) to skip ``compute`` and everything upstream, or None.  ``literals`` holds only

@@ -59,6 +59,12 @@ class Port:
     ``name`` is the attribute name without the ``inputs:``/``outputs:`` prefix; ``default`` is used when nothing is
     authored (``None`` for no default); a ``required`` input must be authored or connected; ``choices``: the
     allowed values of a token/string input (checked before anything runs).
+
+    Checks of authored values made before anything runs (see :mod:`usdretarget.graph.checks`):
+    ``suffixes``: an ``asset`` input's allowed file suffixes (e.g. ``(".usda", ".usdc")``; empty value allowed);
+    ``output_file``: an ``asset`` input naming a file the run writes: it resolves against the run's output folder,
+    is named after the shot and may not leave that folder; ``generated_prim``: a ``token`` input naming a prim
+    the run generates: an absolute prim path that no user layer of the shot defines (empty: the node's default).
     """
 
     name: str
@@ -67,6 +73,9 @@ class Port:
     doc: str = ""
     required: bool = False
     choices: tuple = ()
+    suffixes: tuple = ()
+    output_file: bool = False
+    generated_prim: bool = False
 
     def describe(self) -> str:
         """One line for listings: ``name: type = default  (required) - doc``."""
@@ -75,6 +84,10 @@ class Port:
             text += f" = {self.default!r}"
         if self.choices:
             text += f"  one of {', '.join(map(str, self.choices))}"
+        if self.suffixes:
+            text += f"  ({'/'.join(self.suffixes)})"
+        if self.output_file:
+            text += "  (written in the output folder)"
         if self.required:
             text += "  (required)"
         if self.doc:

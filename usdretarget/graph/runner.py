@@ -56,34 +56,38 @@ class RunSummary:
 
 
 def open_shot(shot: str | os.PathLike, graph: str | None = None, *, labels=None):
-    """``(stage, graph_prim_path)`` for a shot and an optional ``graph`` (a prim path, or a .usd file that holds
-    the graph; the file is added to the session layer so its relationships resolve against the shot).
+    """``(stage, graph_prim_path)``: see :func:`usdretarget.usd.shot.open_shot` (every layer checked first)."""
+    from usdretarget.usd.shot import open_shot as _open
 
-    ``labels``: the shot's labels layer is composed in the session layer like ``usdretarget label`` does
-    (None: ``SHOT_labels.usda`` beside the shot when it exists; a path: that layer; False: none).
-    """
-    from pxr import Sdf
+    return _open(shot, graph, labels=labels)
 
-    from usdretarget.graph.usd_graph import GRAPH_TYPE, resolve_graph_path
-    from usdretarget.usd.labels import open_shot as open_with_labels
-    from usdretarget.usd.output import open_layer
 
-    stage = open_with_labels(Path(shot), labels=labels)
-    if graph and (not graph.startswith("/") or Path(graph).suffix in (".usd", ".usda", ".usdc")
-                  or Path(graph).is_file()):
-        graph_file = Path(graph)
-        layer = open_layer(graph_file, what="graph layer")
-        stage.GetSessionLayer().subLayerPaths.append(str(graph_file.resolve()))
-        found = []
-        layer.Traverse(Sdf.Path.absoluteRootPath, lambda p: found.append(p) if (
-            p.IsPrimPath() and layer.GetPrimAtPath(p) and layer.GetPrimAtPath(p).typeName == GRAPH_TYPE) else None)
-        if not found:
-            raise InputError(f"{graph_file}: defines no {GRAPH_TYPE} prim")
-        if len(found) > 1:
-            raise InputError(f"{graph_file}: defines several {GRAPH_TYPE} prims ({', '.join(map(str, found))}): "
-                             "pass the prim path with --graph")
-        return stage, str(sorted(found)[0])
-    return stage, resolve_graph_path(stage, graph)
+def _provenance(g, graph_path: str, result: EvalResult) -> dict:
+    return {
+        "graph": graph_path,
+        "nodeHashes": {p: k for p, k in sorted(result.keys.items())},
+        "nodeTypes": {p: f"{g.nodes[p]['cls'].type_name}@{g.nodes[p]['cls'].version}" for p in sorted(g.nodes)},
+    }
+
+
+def _commit(out, ctx: EvalContext, provenance: dict) -> tuple[Path, Path]:
+    """Write the model layers and the output layers together: models staged beside their destinations, output
+    layers committed, then the models renamed into place (any failure before: nothing written)."""
+    from usdretarget.usd.shot import check_generated_prims
+
+    models = ctx.models
+    try:
+        check_generated_prims(ctx.stage, out.layer)
+        if models is not None:
+            models.stage()
+        generated, root = out.commit(provenance)
+        if models is not None:
+            models.publish()
+    except BaseException:
+        if models is not None:
+            models.discard()
+        raise
+    return Path(generated), Path(root)
 
 
 def run_shot(
@@ -95,32 +99,38 @@ def run_shot(
     progress: bool = False,
     cache: dict | None = None,
     labels=None,
+    wait: float = 0.0,
 ) -> RunSummary:
     """Evaluate the shot's graph and write ``<shot>_retargeted.usda`` (+ the generated ``.usdc``).
 
-    Validation happens before anything runs (InputError, nothing written); a failing node raises
-    ExecutionError (nothing written: the output layers are committed only after the whole graph ran).
-    ``cache``: an in-memory result cache to share between runs in one process. ``labels``: see :func:`open_shot`.
+    The run holds a lock on the output folder for the shot (:class:`usdretarget.lock.ShotLock`; ``wait``: seconds
+    to wait for another run of it). Every layer of the shot is opened, the graph validated, files nodes write
+    placed in the output folder (:mod:`usdretarget.graph.output_files`) and every input checked before anything
+    computes (InputError, nothing written); a failing node raises ExecutionError. Output layers and model layers
+    are written only after the whole graph ran. ``cache``: an in-memory result cache to share between runs in
+    one process. ``labels``: see :func:`open_shot`.
     """
+    from usdretarget.graph.output_files import place_output_files
     from usdretarget.graph.usd_graph import read_graph
+    from usdretarget.lock import ShotLock
     from usdretarget.usd.output import OutputLayers
 
     start = time.perf_counter()
     shot = Path(shot)
-    stage, graph_path = open_shot(shot, graph, labels=labels)
-    g = validate_graph(read_graph(stage, graph_path), registry or default_registry())
-    with OutputLayers(shot, out_dir) as out:
-        ctx = EvalContext(stage=stage, output=out, out_dir=str(out.out_dir), progress=progress,
-                          cache=cache if cache is not None else {})
-        ctx.info["shot_dir"] = str(shot.resolve().parent)
-        result = evaluate(g, ctx)
-        provenance = {
-            "graph": graph_path,
-            "nodeHashes": {p: k for p, k in sorted(result.keys.items())},
-            "nodeTypes": {p: f"{g.nodes[p]['cls'].type_name}@{g.nodes[p]['cls'].version}" for p in sorted(g.nodes)},
-        }
-        generated, root = out.commit(provenance)
+    if not shot.is_file():
+        raise InputError(f"{shot}: shot not found" if not shot.exists() else f"{shot}: not a shot file")
+    folder = Path(out_dir) if out_dir is not None else shot.parent
+    with ShotLock(folder, shot.stem, wait=wait, command=f"usdretarget run {shot.name}"):
+        stage, graph_path = open_shot(shot, graph, labels=labels)
+        g = validate_graph(read_graph(stage, graph_path), registry or default_registry())
+        place_output_files(g, folder, shot.stem)
+        with OutputLayers(shot, out_dir) as out:
+            ctx = EvalContext(stage=stage, output=out, out_dir=str(out.out_dir), progress=progress,
+                              cache=cache if cache is not None else {}, commit_models=False)
+            ctx.info["shot_dir"] = str(shot.resolve().parent)
+            result = evaluate(g, ctx)
+            generated, root = _commit(out, ctx, _provenance(g, graph_path, result))
     seconds = time.perf_counter() - start
     log.info("ran %s over %s in %.2f s", graph_path, shot, seconds)
-    return RunSummary(shot=shot, graph=graph_path, generated=Path(generated), root=Path(root), seconds=seconds,
+    return RunSummary(shot=shot, graph=graph_path, generated=generated, root=root, seconds=seconds,
                       result=result, info=dict(ctx.info))
