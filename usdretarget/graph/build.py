@@ -107,104 +107,142 @@ def validate_graph(graph: nx.DiGraph, registry: NodeRegistry) -> nx.DiGraph:
     """Check a raw graph against ``registry``; add edges and ``cls``/``node`` attributes; return it.
 
     Refused (one :class:`GraphError`, an InputError, listing every fault with its prim path): unknown or missing
-    node types, a ``node:version`` newer than the installed node, unknown inputs, literal values of the wrong type
-    or on connection-only ports, relationships on non-``rel`` ports, dangling connections (no such node or output),
-    type-mismatched connections, several connections into one input, missing required inputs, and cycles.
+    node types, a ``node:version`` newer than the installed node (an older one is fine), unknown inputs, literal
+    values of the wrong type or on connection-only ports, relationships on non-``rel`` ports, dangling connections
+    (no such node or output), type-mismatched connections, several connections into one input, missing required
+    inputs, and cycles.
     """
     problems: list[str] = []
     graph.remove_edges_from(list(graph.edges))
     for path, data in graph.nodes(data=True):
-        type_name = data.get("type_name")
-        if not type_name:
-            problems.append(f"{path}: no node:type authored")
-            continue
-        cls = registry.get(type_name)
-        if cls is None:
-            problems.append(
-                f"{path}: unknown node type {type_name!r} (installed: {', '.join(registry) or 'none'}; "
-                "is its plugin installed?)"
-            )
-            continue
-        version = data.get("authored_version")
-        if version is not None and int(version) > cls.version:
-            problems.append(
-                f"{path}: node:version {version} of {type_name} is newer than the installed version "
-                f"{cls.version} ({registry.sources.get(type_name, cls.__module__)}); upgrade the plugin"
-            )
-        data["cls"] = cls
-        data["node"] = cls(path)
-    # ports (only for nodes whose type is known)
+        problems.extend(_bind_type(path, data, registry))
     for path, data in graph.nodes(data=True):
         cls = data.get("cls")
         if cls is None:
-            continue
-        for name, (value, _canon, usd_type) in data["literals"].items():
-            port = cls.input_port(name)
-            if port is None:
-                problems.append(f"{path}.inputs:{name}: {cls.type_name} has no input {name!r} "
-                                f"(inputs: {', '.join(p.name for p in cls.inputs)})")
-            elif port.type == REL:
-                problems.append(f"{path}.inputs:{name}: must be a relationship to scene prims, not a {usd_type} value")
-            elif not is_literal(port.type):
-                problems.append(f"{path}.inputs:{name}: a {port.type} input can only be connected, not authored "
-                                f"as a {usd_type} value")
-            elif not accepts_usd_type(port.type, usd_type):
-                problems.append(f"{path}.inputs:{name}: type mismatch: authored {usd_type}, the port takes {port.type}")
-            elif port.choices and value not in port.choices:
-                problems.append(f"{path}.inputs:{name}: {value!r} is not one of {', '.join(map(repr, port.choices))}")
-        for name, targets in data["rels"].items():
-            port = cls.input_port(name)
-            if port is None:
-                problems.append(f"{path}.inputs:{name}: {cls.type_name} has no input {name!r}")
-            elif port.type != REL:
-                problems.append(f"{path}.inputs:{name}: a {port.type} input must be an attribute, not a relationship")
-        for name, sources in data["connections"].items():
-            port = cls.input_port(name)
-            where = f"{path}.inputs:{name}"
-            if port is None:
-                problems.append(f"{where}: {cls.type_name} has no input {name!r}")
-                continue
-            if port.type == REL:
-                problems.append(f"{where}: scene data is referenced by a relationship, not a connection")
-                continue
-            if len(sources) > 1:
-                problems.append(f"{where}: {len(sources)} connections into one input "
-                                f"({', '.join(f'{s}.outputs:{o}' for s, o in sources)})")
-                continue
-            src, out = sources[0]
-            if src not in graph:
-                problems.append(f"{where}: dangling connection to {src}.outputs:{out} (no node of this graph)")
-                continue
-            src_cls = graph.nodes[src].get("cls")
-            if src_cls is None:
-                continue  # already reported as unknown type
-            out_port = src_cls.output_port(out)
-            if out_port is None:
-                problems.append(f"{where}: dangling connection: {src} ({src_cls.type_name}) has no output {out!r} "
-                                f"(outputs: {', '.join(p.name for p in src_cls.outputs)})")
-                continue
-            if not connectable(out_port.type, port.type):
-                problems.append(f"{where}: type mismatch: {src}.outputs:{out} is {out_port.type}, "
-                                f"the input takes {port.type}")
-                continue
-            if graph.has_edge(src, path):
-                graph.edges[src, path]["ports"].append((out, name))
-            else:
-                graph.add_edge(src, path, ports=[(out, name)])
-        for port in cls.inputs:
-            if port.required and port.default is None and not (
-                port.name in data["literals"] or data["rels"].get(port.name) or port.name in data["connections"]
-            ):
-                kind = "relationship" if port.type == REL else ("connection" if not is_literal(port.type) else "value or connection")
-                problems.append(f"{path}.inputs:{port.name}: required {port.type} input missing (author a {kind})")
+            continue  # reported as an unknown type
+        problems.extend(_literal_problems(path, cls, data["literals"]))
+        problems.extend(_rel_problems(path, cls, data["rels"]))
+        problems.extend(_connect(graph, path, cls, data["connections"]))
+        problems.extend(_missing_required(path, cls, data))
     if not problems:
-        try:
-            cycle = nx.find_cycle(graph)
-        except nx.NetworkXNoCycle:
-            cycle = None
-        if cycle:
-            loop = " -> ".join([u for u, _v in cycle] + [cycle[0][0]])
-            problems.append(f"{cycle[0][0]}: cycle in the graph: {loop}")
+        problems.extend(_cycle_problems(graph))
     if problems:
         raise GraphError(problems, where=f"{graph.graph.get('path', '')} {graph.graph.get('source', '')}".strip())
     return graph
+
+
+def _bind_type(path: str, data: dict, registry: NodeRegistry) -> list[str]:
+    """Set ``cls``/``node`` of a raw node from its ``node:type``; problems of the type and version."""
+    type_name = data.get("type_name")
+    if not type_name:
+        return [f"{path}: no node:type authored"]
+    cls = registry.get(type_name)
+    if cls is None:
+        return [f"{path}: unknown node type {type_name!r} (installed: {', '.join(registry) or 'none'}; "
+                "is its plugin installed?)"]
+    problems = []
+    version = data.get("authored_version")
+    if version is not None and int(version) > cls.version:
+        problems.append(
+            f"{path}: node:version {version} of {type_name} is newer than the installed version "
+            f"{cls.version} ({registry.sources.get(type_name, cls.__module__)}); upgrade the plugin"
+        )
+    data["cls"] = cls
+    data["node"] = cls(path)
+    return problems
+
+
+def _literal_problems(path: str, cls, literals: dict) -> list[str]:
+    problems = []
+    for name, (value, _canon, usd_type) in literals.items():
+        port = cls.input_port(name)
+        if port is None:
+            problems.append(f"{path}.inputs:{name}: {cls.type_name} has no input {name!r} "
+                            f"(inputs: {', '.join(p.name for p in cls.inputs)})")
+        elif port.type == REL:
+            problems.append(f"{path}.inputs:{name}: must be a relationship to scene prims, not a {usd_type} value")
+        elif not is_literal(port.type):
+            problems.append(f"{path}.inputs:{name}: a {port.type} input can only be connected, not authored "
+                            f"as a {usd_type} value")
+        elif not accepts_usd_type(port.type, usd_type):
+            problems.append(f"{path}.inputs:{name}: type mismatch: authored {usd_type}, the port takes {port.type}")
+        elif port.choices and value not in port.choices:
+            problems.append(f"{path}.inputs:{name}: {value!r} is not one of {', '.join(map(repr, port.choices))}")
+    return problems
+
+
+def _rel_problems(path: str, cls, rels: dict) -> list[str]:
+    problems = []
+    for name in rels:
+        port = cls.input_port(name)
+        if port is None:
+            problems.append(f"{path}.inputs:{name}: {cls.type_name} has no input {name!r}")
+        elif port.type != REL:
+            problems.append(f"{path}.inputs:{name}: a {port.type} input must be an attribute, not a relationship")
+    return problems
+
+
+def _connect(graph: nx.DiGraph, path: str, cls, connections: dict) -> list[str]:
+    """Add the edges of a node's connections; problems of each connection that cannot be made."""
+    problems = []
+    for name, sources in connections.items():
+        port = cls.input_port(name)
+        where = f"{path}.inputs:{name}"
+        if port is None:
+            problems.append(f"{where}: {cls.type_name} has no input {name!r}")
+            continue
+        if port.type == REL:
+            problems.append(f"{where}: scene data is referenced by a relationship, not a connection")
+            continue
+        if len(sources) > 1:
+            problems.append(f"{where}: {len(sources)} connections into one input "
+                            f"({', '.join(f'{s}.outputs:{o}' for s, o in sources)})")
+            continue
+        problem = _connection_problem(graph, where, port, *sources[0])
+        if problem is not None:
+            if problem:
+                problems.append(problem)
+            continue
+        src, out = sources[0]
+        if graph.has_edge(src, path):
+            graph.edges[src, path]["ports"].append((out, name))
+        else:
+            graph.add_edge(src, path, ports=[(out, name)])
+    return problems
+
+
+def _connection_problem(graph: nx.DiGraph, where: str, port, src: str, out: str) -> str | None:
+    """None when ``src.outputs:out`` may feed ``port``; "" when the source is already reported; else the problem."""
+    if src not in graph:
+        return f"{where}: dangling connection to {src}.outputs:{out} (no node of this graph)"
+    src_cls = graph.nodes[src].get("cls")
+    if src_cls is None:
+        return ""  # already reported as unknown type
+    out_port = src_cls.output_port(out)
+    if out_port is None:
+        return (f"{where}: dangling connection: {src} ({src_cls.type_name}) has no output {out!r} "
+                f"(outputs: {', '.join(p.name for p in src_cls.outputs)})")
+    if not connectable(out_port.type, port.type):
+        return f"{where}: type mismatch: {src}.outputs:{out} is {out_port.type}, the input takes {port.type}"
+    return None
+
+
+def _missing_required(path: str, cls, data: dict) -> list[str]:
+    problems = []
+    for port in cls.inputs:
+        if port.required and port.default is None and not (
+            port.name in data["literals"] or data["rels"].get(port.name) or port.name in data["connections"]
+        ):
+            kind = "relationship" if port.type == REL else (
+                "connection" if not is_literal(port.type) else "value or connection")
+            problems.append(f"{path}.inputs:{port.name}: required {port.type} input missing (author a {kind})")
+    return problems
+
+
+def _cycle_problems(graph: nx.DiGraph) -> list[str]:
+    try:
+        cycle = nx.find_cycle(graph)
+    except nx.NetworkXNoCycle:
+        return []
+    loop = " -> ".join([u for u, _v in cycle] + [cycle[0][0]])
+    return [f"{cycle[0][0]}: cycle in the graph: {loop}"]
