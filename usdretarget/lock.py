@@ -107,7 +107,7 @@ class ShotLock:
             raise
         previous = _read_info(fd)
         if previous:
-            log.warning("%s: taking over a stale lock left by a run that ended without releasing it (%s)",
+            log.warning("%s: taking over the stale lock of a run that died without releasing it (%s)",
                         self.path, _holder_text(previous))
         info = {"pid": os.getpid(), "host": socket.gethostname(),
                 "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"), "command": self.command}
