@@ -273,6 +273,7 @@ class GenerativeSourceMap(Node):
         return {"latents": lat, "cleaned": cleaned}
 
     write = SourceMap.write
+    check = SourceMap.check
 
 
 class GenerativeTargetMap(Node):

@@ -82,6 +82,21 @@ class SourceMap(Node):
         Port("cleaned", "MarkerSet", doc="cleaned markers, head-fixed, meters, all valid"),
     )
 
+    def check(self, ctx, inputs):
+        """The default cleaned-markers prim (``<markers>Cleaned``) may not be a prim the user's layers define (an
+        authored cleanedPath is checked by its port)."""
+        if inputs.get("cleanedPath") or not inputs.get("writeCleaned", True) or ctx.stage is None:
+            return
+        sources = [m for m in ctx.upstream(self.prim_path, "MarkerSet") if getattr(m, "prim_path", None)]
+        if sources:
+            from usdretarget.usd.shot import generated_prim_problem
+
+            path = f"{sources[0].prim_path}Cleaned"
+            problem = generated_prim_problem(ctx.stage, path)
+            if problem:
+                raise InputError(f"{self.prim_path}.inputs:cleanedPath (default {path!r}): a generated prim cannot "
+                                 f"be authored there: {problem}; author another cleanedPath")
+
     def compute(self, ctx, model, markers, transforms, mode, sigmaC, sigmaT, writeCleaned, cleanedPath):
         from usdretarget.model.retargeter import DEFAULT_SIGMA_T_N
         from usdretarget.model.source_map import map_source

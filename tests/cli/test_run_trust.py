@@ -71,6 +71,33 @@ def test_cleaned_path_not_absolute_exit_2(shot, capsys):
     assert snapshot(shot.parent) == before
 
 
+def test_default_cleaned_path_on_a_user_prim_exit_2(shot, capsys):
+    (shot.parent / "extra.usda").write_text('#usda 1.0\nover "Actor"\n{\n    def Xform "MarkersCleaned"\n    {\n    }\n}\n')
+    edit(shot, "@./character.usda@", "@./character.usda@,\n        @./extra.usda@")
+    before = snapshot(shot.parent)
+    assert main(["run", str(shot), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "/Graph/SourceMap.inputs:cleanedPath (default '/Actor/MarkersCleaned')" in err and "extra.usda" in err
+    assert snapshot(shot.parent) == before
+
+
+def test_generated_prim_over_a_user_prim_refused_at_commit(shot, monkeypatch, capsys):
+    # a writer that bypasses the input checks still cannot replace a user prim: the commit refuses it
+    import usdretarget_nodes.mapping as mapping
+    from pxr import Sdf
+
+    def write(self, ctx, outputs, **inputs):
+        Sdf.CreatePrimInLayer(ctx.output.layer, "/Character/Anim").specifier = Sdf.SpecifierDef
+        ctx.output.layer.GetPrimAtPath("/Character/Anim").typeName = "Points"
+
+    monkeypatch.setattr(mapping.SourceMap, "write", write)
+    before = snapshot(shot.parent)
+    assert main(["run", str(shot), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "/Character/Anim (Points) would replace the user's prim defined in" in err and "character.usda" in err
+    assert snapshot(shot.parent) == before
+
+
 def test_cleaned_path_free_prim_is_written(shot):
     add_input(shot, "SourceMap", 'custom token inputs:cleanedPath = "/Actor/Clean"')
     assert main(["-q", "run", str(shot), "--no-progress"]) == 0
