@@ -163,10 +163,15 @@ OVERRIDE = textwrap.dedent("""\
     {
         over "SourceMap"
         {
-            token inputs:mode = "offline"
+            token inputs:mode = "offline"    # the smoother instead of the online filter
+        }
+
+        over "Train"
+        {
+            int inputs:maxIter = 400
         }
     }
-    """)
+    """)  # the README's per-shot override example, exactly
 
 
 def test_override_root_takes_the_shot_metadata_and_time_codes(shot):
