@@ -42,13 +42,13 @@ def _error_text(exc: BaseException) -> str:
 def _open(path: str, *, what: str, referrer: str | None, asset: str | None) -> Sdf.Layer:
     """The layer at ``path`` (registry open), or InputError naming it and who refers to it."""
     via = f" ({what} @{asset}@ of {referrer})" if referrer else ""
-    if not os.path.exists(path):
-        raise InputError(f"{path}: layer not found{via}; every layer of the shot must open before a run")
     try:
-        layer = Sdf.Layer.FindOrOpen(path)
+        layer = Sdf.Layer.FindOrOpen(path)  # through the asset resolver, so resolver-specific paths work too
     except Tf.ErrorException as exc:
         raise InputError(f"{path}: cannot be parsed{via}: {_error_text(exc)}") from None
     if layer is None:
+        if not os.path.exists(path):
+            raise InputError(f"{path}: layer not found{via}; every layer of the shot must open before a run")
         raise InputError(f"{path}: not a readable USD layer{via}")
     return layer
 
