@@ -75,12 +75,27 @@ class SourceMap(Node):
         Port("sigmaT", "double", -1.0, doc="temporal smoothness, stage units per second (negative: 3 normalised "
                                            "units per second; inf: none)"),
         Port("writeCleaned", "bool", True, doc="write the cleaned markers"),
-        Port("cleanedPath", "token", "", doc="prim of the cleaned markers (default <markers>Cleaned)"),
+        Port("cleanedPath", "token", "", doc="prim of the cleaned markers (default <markers>Cleaned)", generated_prim=True),
     )
     outputs = (
         Port("latents", "FrameLatents"),
         Port("cleaned", "MarkerSet", doc="cleaned markers, head-fixed, meters, all valid"),
     )
+
+    def check(self, ctx, inputs):
+        """The default cleaned-markers prim (``<markers>Cleaned``) may not be a prim the user's layers define (an
+        authored cleanedPath is checked by its port)."""
+        if inputs.get("cleanedPath") or not inputs.get("writeCleaned", True) or ctx.stage is None:
+            return
+        sources = [m for m in ctx.upstream(self.prim_path, "MarkerSet") if getattr(m, "prim_path", None)]
+        if sources:
+            from usdretarget.usd.shot import generated_prim_problem
+
+            path = f"{sources[0].prim_path}Cleaned"
+            problem = generated_prim_problem(ctx.stage, path)
+            if problem:
+                raise InputError(f"{self.prim_path}.inputs:cleanedPath (default {path!r}): a generated prim cannot "
+                                 f"be authored there: {problem}; author another cleanedPath")
 
     def compute(self, ctx, model, markers, transforms, mode, sigmaC, sigmaT, writeCleaned, cleanedPath):
         from usdretarget.model.retargeter import DEFAULT_SIGMA_T_N
@@ -171,6 +186,25 @@ class CompletePose(Node):
         Port("logvarWeight", "double", 1.0, doc="weight of the predictive log-variance term"),
     )
     outputs = (Port("pose", "ParameterTrack", doc="one row: every parameter (known ones kept exactly)"),)
+
+    def check(self, ctx, inputs):
+        """knownNames/knownValues agree in length and name parameters of the model (or of the character it is
+        trained on), before anything computes."""
+        if inputs.get("knownNames") is None or inputs.get("knownValues") is None:
+            return  # connected to a node that has not run yet: checked in compute
+        names, values = list(inputs["knownNames"]), np.asarray(inputs["knownValues"], float).reshape(-1)
+        if len(names) != values.size:
+            raise InputError(f"{self.prim_path}: {len(names)} knownNames but {values.size} knownValues")
+        known = ctx.upstream(self.prim_path, "RetargetModel", "TrainingData", "CharacterSpec")
+        if not names or not known:
+            return
+        first = known[0]
+        params = getattr(getattr(first, "normalizer_y_", None), "names", None) or getattr(
+            first, "target_names", None) or getattr(first, "names", ())
+        unknown = [n for n in names if n not in tuple(params)]
+        if unknown:
+            raise InputError(f"{self.prim_path}.inputs:knownNames: {unknown} are not parameters of the model "
+                             f"(parameters: {', '.join(params)})")
 
     def compute(self, ctx, model, knownNames, knownValues, logvarWeight):
         from usdretarget.model.posing import complete_pose
