@@ -335,18 +335,45 @@ def test_two_shots_sharing_one_graph_file_keep_their_own_models(shot, tmp_path, 
     assert "retraining" not in caplog.text
 
 
+RUN_CLI = "import sys; from usdretarget.cli import main; raise SystemExit(main(sys.argv[1:]))"
+
+
+def _run_in_read_only_folder(folder: Path, args: list[str]) -> subprocess.CompletedProcess:
+    """Run the CLI with ``folder`` really read-only: chmod for an ordinary user; for root (whom permissions do not
+    stop) a read-only bind mount in a private mount namespace.  Skips when neither can be had."""
+    cli = [sys.executable, "-c", RUN_CLI, *args]
+    if os.geteuid() != 0:
+        os.chmod(folder, 0o555)
+        try:
+            return subprocess.run(cli, capture_output=True, text=True)
+        finally:
+            os.chmod(folder, 0o755)
+    if shutil.which("unshare") is None or shutil.which("mount") is None:
+        pytest.skip("root without unshare/mount: cannot make a folder read-only for root")
+    script = 'mount --bind "$0" "$0" && mount -o remount,bind,ro "$0" && touch "$0/.probe" 2>/dev/null && exit 97; exec "$@"'
+    proc = subprocess.run(["unshare", "-m", "sh", "-c", script, str(folder), *cli], capture_output=True, text=True)
+    if proc.returncode == 97 or "unshare:" in proc.stderr or "mount:" in proc.stderr:
+        pytest.skip(f"cannot make a read-only mount here: {proc.stderr.strip()[:200]}")
+    return proc
+
+
 def test_read_only_shot_folder_with_writable_out(shot, tmp_path):
     out = tmp_path / "out"
     before = snapshot(shot.parent)
-    os.chmod(shot.parent, 0o555)
-    try:
-        if os.access(shot.parent, os.W_OK):
-            pytest.skip("running with privileges that ignore folder permissions")
-        assert main(["-q", "run", str(shot), "--out", str(out), "--no-progress"]) == 0
-    finally:
-        os.chmod(shot.parent, 0o755)
+    proc = _run_in_read_only_folder(shot.parent, ["-q", "run", str(shot), "--out", str(out), "--no-progress"])
+    assert proc.returncode == 0, proc.stderr
     assert snapshot(shot.parent) == before
     assert (out / "shot_model.usdc").is_file() and (out / "shot_retargeted.usda").is_file()
+
+
+def test_read_only_shot_folder_without_out_exit_2_nothing_written(shot):
+    """The control: the same read-only folder without --out cannot take the outputs (so the test above proves
+    that --out keeps every write out of the shot folder)."""
+    before = snapshot(shot.parent)
+    proc = _run_in_read_only_folder(shot.parent, ["-q", "run", str(shot), "--no-progress"])
+    assert proc.returncode == 2, proc.stderr
+    assert str(shot.parent) in proc.stderr
+    assert snapshot(shot.parent) == before
 
 
 # ------------------------------------------------------------------------------- item 12: the lock
