@@ -349,19 +349,25 @@ def assert_not_generated(stage: Usd.Stage, prim_path: str | Sdf.Path,
 
 
 # ------------------------------------------------------------------------------------------ metadata
-def copy_stage_metadata(source: Sdf.Layer, dest: Sdf.Layer, *, include_default_prim: bool = True) -> dict:
-    """Copy the time and unit metadata the source root layer authors onto ``dest``; returns what was copied.
+def copy_stage_metadata(source: Sdf.Layer, dest: Sdf.Layer, *, include_default_prim: bool = True,
+                        anchor: str | os.PathLike | None = None) -> dict:
+    """Copy the shot's time and unit metadata onto ``dest``; returns what was copied.
 
-    ``timeCodesPerSecond`` is always authored on ``dest`` (the source's effective value, which falls back
-    to its ``framesPerSecond``, then 24) so ``dest`` is never time-scaled against the source.
+    Each key comes from the strongest layer of the source's sublayer stack that authors it (a per-shot override
+    root sublayering the shot takes the shot's range, units, up axis and defaultPrim unless it authors its own).
+    ``timeCodesPerSecond`` is always authored on ``dest`` as the source root's effective value (which falls
+    back to its ``framesPerSecond``, then 24): that is the rate the stage composes at, so ``dest`` is never
+    time-scaled against the source. ``anchor``: the file ``source`` was read from when it is an anonymous copy.
     """
+    from usdretarget.usd.layer_stack import stack_metadata
+
+    found = stack_metadata(source, anchor)
     copied: dict = {}
-    src_root = source.pseudoRoot
     for key in COPIED_METADATA:
         if key == "defaultPrim" and not include_default_prim:
             continue
-        if src_root.HasInfo(key):
-            copied[key] = src_root.GetInfo(key)
+        if key in found:
+            copied[key] = found[key]
     copied["timeCodesPerSecond"] = float(source.timeCodesPerSecond)
     dst_root = dest.pseudoRoot
     with Sdf.ChangeBlock():
@@ -446,7 +452,7 @@ class OutputLayers:
                 raise InputError(f"{dest}: output would overwrite the shot root layer")
         self.check_destinations()
         self.layer = Sdf.Layer.CreateAnonymous("retarget.usdc")
-        self.metadata = copy_stage_metadata(self._shot_layer, self.layer)
+        self.metadata = copy_stage_metadata(self._shot_layer, self.layer, anchor=self.shot_path)
         self._shot_stage: Usd.Stage | None = None
         self._committed = False
         self._closed = False
@@ -533,7 +539,7 @@ class OutputLayers:
 
         def make_root(generated: Path) -> Sdf.Layer:
             root = Sdf.Layer.CreateAnonymous("retargeted.usda")
-            copy_stage_metadata(self._shot_layer, root)
+            copy_stage_metadata(self._shot_layer, root, anchor=self.shot_path)
             with Sdf.ChangeBlock():
                 root.subLayerPaths.append(_layer_path_string(generated, self.out_dir))
                 root.subLayerPaths.append(_layer_path_string(self.shot_path, self.out_dir))
