@@ -3,6 +3,7 @@ layer of the shot must open; per-shot override layers keep the shot's metadata; 
 output folder; a lock per shot output folder."""
 
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
@@ -12,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pxr import Usd
+from pxr import Sdf, Usd
 
 from usdretarget.cli import main
 
@@ -424,3 +425,39 @@ def test_stale_lock_of_a_killed_run_is_taken_over(shot, capsys):
     err = capsys.readouterr().err
     assert "stale lock" in err and f"pid {proc.pid}" in err
     assert not (shot.parent / ".shot_retarget.lock").exists()
+
+
+# ------------------------------------------------------------------------------- item 14: run --force
+@pytest.mark.parametrize("name", ["shot_model.usdc", "shot_retarget.usdc", "shot_retargeted.usda"])
+def test_damaged_file_at_a_generated_name_refused_then_replaced_with_force(shot, capsys, caplog, name):
+    damaged = shot.parent / name
+    damaged.write_bytes(b"PXR-USDC\x00\x00garbage")
+    with caplog.at_level(logging.INFO, logger="usdretarget"):
+        assert main(["run", str(shot), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert name in err and "--force" in err
+    assert "retraining" not in caplog.text and "training" not in err
+    assert damaged.read_bytes() == b"PXR-USDC\x00\x00garbage"
+    assert main(["-q", "run", str(shot), "--no-progress", "--force"]) == 0
+    assert Usd.Stage.Open(str(shot.parent / "shot_retargeted.usda")).GetPrimAtPath("/Character/Anim")
+    assert Sdf.Layer.OpenAsAnonymous(str(damaged)) is not None
+
+
+def test_read_only_model_layer_refused_even_with_force(shot, capsys):
+    assert main(["-q", "run", str(shot), "--no-progress"]) == 0
+    model = shot.parent / "shot_model.usdc"
+    add_input(shot, "Train", "int inputs:maxIter = 7")  # new inputs: the model must be retrained and replaced
+    os.chmod(model, 0o444)
+    before = snapshot(shot.parent)
+    assert main(["run", str(shot), "--no-progress", "--force"]) == 2
+    assert "read-only" in capsys.readouterr().err
+    assert snapshot(shot.parent) == before
+
+
+def test_stale_model_temp_of_a_dead_run_removed(shot):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = shot.parent / f".shot_model.usdc.tmp-{int(dead.stdout)}-0123abcd.usdc"
+    stale.write_bytes(b"partial")
+    assert main(["-q", "run", str(shot), "--no-progress"]) == 0
+    assert not stale.exists()
+    assert not [p for p in shot.parent.iterdir() if ".tmp-" in p.name]

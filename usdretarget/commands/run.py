@@ -17,6 +17,9 @@ def add_run_options(p) -> None:
                    help="labels layer composed over the shot (default: SHOT_labels.usda beside the shot, if any)")
     p.add_argument("--no-labels", action="store_true", help="do not compose the shot's labels layer")
     p.add_argument("--no-progress", action="store_true", help="never show progress bars")
+    p.add_argument("--force", action="store_true",
+                   help="replace files at the names a run generates (the output pair, model layers) even when they "
+                        "are unreadable or not stamped as usdretarget's; read-only files are never replaced")
     p.add_argument("--wait", metavar="SECONDS", type=float, default=0.0,
                    help="when another run of the shot holds its output folder's lock, wait this long for it "
                         "(default 0: exit 2 at once, naming the holder)")
@@ -47,7 +50,8 @@ def execute(shot, args) -> int:
         labels = False if getattr(args, "no_labels", False) else getattr(args, "labels", None)
         summary = run_shot(shot, graph=getattr(args, "graph", None), out_dir=getattr(args, "out", None),
                            progress=not getattr(args, "no_progress", False) and progress_enabled(), labels=labels,
-                           wait=getattr(args, "wait", 0.0) or 0.0)
+                           wait=getattr(args, "wait", 0.0) or 0.0,
+                           force=bool(getattr(args, "force", False)))
     except ExecutionError as exc:
         log.error("%s", exc)
         return 1

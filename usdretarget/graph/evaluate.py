@@ -55,7 +55,7 @@ class EvalContext:
         if self.models is None:
             from usdretarget.usd.model_store import DeferredModels
 
-            self.models = DeferredModels()
+            self.models = DeferredModels(force=bool(getattr(self.output, "force", False)))
         node = self.node
         return self.models.add(path, retargeter, input_hash=input_hash, meters_per_unit=meters_per_unit,
                                node_type=getattr(node, "type_name", ""), node_version=getattr(node, "version", None),

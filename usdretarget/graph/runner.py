@@ -100,6 +100,7 @@ def run_shot(
     cache: dict | None = None,
     labels=None,
     wait: float = 0.0,
+    force: bool = False,
 ) -> RunSummary:
     """Evaluate the shot's graph and write ``<shot>_retargeted.usda`` (+ the generated ``.usdc``).
 
@@ -108,11 +109,14 @@ def run_shot(
     placed in the output folder (:mod:`usdretarget.graph.output_files`) and every input checked before anything
     computes (InputError, nothing written); a failing node raises ExecutionError. Output layers and model layers
     are written only after the whole graph ran. ``cache``: an in-memory result cache to share between runs in
-    one process. ``labels``: see :func:`open_shot`.
+    one process. ``labels``: see :func:`open_shot`. ``force``: replace files at the names the run generates (the
+    output pair, model layers) even when they are unreadable or not stamped as usdretarget's; never read-only
+    files.
     """
     from usdretarget.graph.output_files import place_output_files
     from usdretarget.graph.usd_graph import read_graph
     from usdretarget.lock import ShotLock
+    from usdretarget.usd.model_io import check_model_layer_file
     from usdretarget.usd.output import OutputLayers
 
     start = time.perf_counter()
@@ -123,8 +127,9 @@ def run_shot(
     with ShotLock(folder, shot.stem, wait=wait, command=f"usdretarget run {shot.name}"):
         stage, graph_path = open_shot(shot, graph, labels=labels)
         g = validate_graph(read_graph(stage, graph_path), registry or default_registry())
-        place_output_files(g, folder, shot.stem)
-        with OutputLayers(shot, out_dir) as out:
+        for model_path in place_output_files(g, folder, shot.stem).values():
+            check_model_layer_file(model_path, force=force)
+        with OutputLayers(shot, out_dir, force=force) as out:
             ctx = EvalContext(stage=stage, output=out, out_dir=str(out.out_dir), progress=progress,
                               cache=cache if cache is not None else {}, commit_models=False)
             ctx.info["shot_dir"] = str(shot.resolve().parent)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import os
-import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,14 +37,19 @@ class DeferredModels:
     """Model layers to write when the run succeeds (see the module docstring)."""
 
     pending: list[_Pending] = field(default_factory=list)
+    force: bool = False  # replace an unreadable / foreign file at a model path (``run --force``)
 
     def add(self, path, retargeter, *, input_hash: str, meters_per_unit: float, node_type: str = "",
             node_version: int | None = None, **kwargs) -> Path:
-        """Queue a model layer for ``path`` (an existing user file there is refused now, nothing written)."""
+        """Queue a model layer for ``path``; a file there that may not be replaced (read-only, a user file, an
+        unreadable one without ``force``: :func:`usdretarget.usd.model_io.check_model_layer_file`) is refused now,
+        nothing written."""
+        from usdretarget.usd.model_io import check_model_layer_file
+
         dest = Path(path)
         if dest.suffix not in MODEL_SUFFIXES:
             raise InputError(f"{dest}: a model layer must end in {', '.join(MODEL_SUFFIXES)}")
-        check_replaceable(dest)
+        check_model_layer_file(dest, force=self.force)
         extra = dict(kwargs.pop("extra", None) or {})
         if node_type:
             extra[NODE_TYPE_KEY] = node_type
@@ -62,10 +66,12 @@ class DeferredModels:
     def stage(self) -> None:
         """Write every queued layer to a hidden temporary name beside its destination."""
         from usdretarget.usd.model_io import save_retargeter
+        from usdretarget.usd.safe_files import remove_stale_temps, temp_name
 
         try:
             for p in self.pending:
-                p.temp = p.path.with_name(f".{p.path.stem}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}{p.path.suffix}")
+                remove_stale_temps(p.path)
+                p.temp = temp_name(p.path)
                 save_retargeter(p.temp, p.retargeter, **p.kwargs)
         except BaseException:
             self.discard()
@@ -102,21 +108,6 @@ class DeferredModels:
                     pass
                 p.temp = None
         self.pending = []
-
-
-def check_replaceable(dest: Path) -> None:
-    """InputError when ``dest`` exists and is not a usdretarget model layer (a user file is never replaced)."""
-    if not dest.exists():
-        return
-    from usdretarget.usd.model_io import is_model_layer
-    from usdretarget.usd.output import open_layer
-
-    try:
-        ours = is_model_layer(open_layer(dest, what="model layer"))
-    except InputError:
-        ours = False
-    if not ours:
-        raise InputError(f"{dest}: exists and is not a usdretarget model layer; refusing to overwrite it")
 
 
 def stale_reason(path, key: str, node_type: str, node_version: int) -> str | None:
