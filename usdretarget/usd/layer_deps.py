@@ -28,9 +28,10 @@ class BrokenLayer:
     reason: str
     named_by: str
     asset: str
+    kind: str = "reference or payload"  # or "sublayer"
 
     def __str__(self) -> str:
-        return f"{self.path}: {self.reason} (named @{self.asset}@ in {self.named_by})"
+        return f"{self.path}: {self.reason} ({self.kind} @{self.asset}@ of {self.named_by})"
 
 
 def _open(path: str) -> Sdf.Layer | None:
@@ -55,6 +56,7 @@ def broken_dependencies(root: str | os.PathLike) -> list[BrokenLayer]:
     broken: list[BrokenLayer] = []
     while queue:
         layer = queue.pop(0)
+        subs = set(layer.subLayerPaths)
         for asset in layer.GetCompositionAssetDependencies():
             if not asset or Sdf.Layer.IsAnonymousLayerIdentifier(asset):
                 continue
@@ -63,13 +65,14 @@ def broken_dependencies(root: str | os.PathLike) -> list[BrokenLayer]:
                 continue
             seen.add(resolved)
             named_by = layer.realPath or layer.identifier
+            kind = "sublayer" if asset in subs else "reference or payload"
             if not Path(resolved).exists():
-                broken.append(BrokenLayer(resolved, "not found", named_by, asset))
+                broken.append(BrokenLayer(resolved, "not found", named_by, asset, kind))
                 continue
             dep = _open(resolved)
             if dep is None:
                 state = layer_file_state(resolved)
-                broken.append(BrokenLayer(resolved, state.reason or "unreadable", named_by, asset))
+                broken.append(BrokenLayer(resolved, state.reason or "unreadable", named_by, asset, kind))
                 continue
             queue.append(dep)
     return broken

@@ -20,23 +20,12 @@ from pathlib import Path
 from pxr import Sdf, Tf
 
 from usdretarget.errors import InputError
+from usdretarget.usd.output import COPIED_METADATA
+from usdretarget.usd.safe_files import pxr_message as _error_text
 
-#: Metadata whose value is taken from the strongest layer of the root's sublayer stack that authors it.
-STACK_METADATA = (
-    "timeCodesPerSecond",
-    "framesPerSecond",
-    "startTimeCode",
-    "endTimeCode",
-    "metersPerUnit",
-    "upAxis",
-    "defaultPrim",
-)
-
-
-def _error_text(exc: BaseException) -> str:
-    from usdretarget.usd.output import pxr_error_text
-
-    return pxr_error_text(exc)
+#: Metadata whose value is taken from the strongest layer of the root's sublayer stack that authors it (the
+#: metadata the output layers copy).
+STACK_METADATA = COPIED_METADATA
 
 
 def _open(path: str, *, what: str, referrer: str | None, asset: str | None) -> Sdf.Layer:
@@ -53,41 +42,28 @@ def _open(path: str, *, what: str, referrer: str | None, asset: str | None) -> S
     return layer
 
 
-def _dependencies(layer: Sdf.Layer) -> list[tuple[str, str, str]]:
-    """``(kind, authored asset path, absolute path)`` of every layer ``layer`` composes directly."""
-    subs = set(layer.subLayerPaths)
-    out = []
-    for asset in layer.GetCompositionAssetDependencies():
-        if not asset:
-            continue
-        kind = "sublayer" if asset in subs else "reference or payload"
-        out.append((kind, asset, layer.ComputeAbsolutePath(asset)))
-    return out
-
-
 def check_layers(path: str | os.PathLike, *, what: str = "shot") -> list[Sdf.Layer]:
-    """Open ``path`` and every layer it composes (sublayers, references, payloads, recursively).
+    """Open ``path`` and check every layer it composes (sublayers, references, payloads, recursively; the walk
+    of :func:`usdretarget.usd.layer_deps.broken_dependencies`, which ``usdretarget check`` reports from too).
 
-    Returns the layers (root first). A missing or unparsable layer raises InputError naming the layer, the
-    layer that refers to it and USD's message (file:line for a syntax error).
+    Returns ``[root layer]``. A missing or unparsable root or composed layer raises InputError naming every such
+    layer, the layer that refers to it and USD's message (file:line:col for a syntax error).
     """
+    from usdretarget.usd.layer_deps import broken_dependencies
+
     root = os.path.abspath(os.fspath(path))
     if not os.path.exists(root):
         raise InputError(f"{root}: {what} not found")
     if os.path.isdir(root):
         raise InputError(f"{root}: is a folder, expected a {what} file")
-    seen: dict[str, Sdf.Layer] = {}
-    todo: list[tuple[str, str | None, str | None, str]] = [(root, None, None, what)]
-    while todo:
-        p, referrer, asset, kind = todo.pop(0)
-        key = os.path.normcase(os.path.realpath(p))
-        if key in seen:
-            continue
-        layer = _open(p, what=kind, referrer=referrer, asset=asset)
-        seen[key] = layer
-        for dep_kind, dep_asset, dep_path in _dependencies(layer):
-            todo.append((dep_path, layer.realPath or p, dep_asset, dep_kind))
-    return list(seen.values())
+    layer = _open(root, what=what, referrer=None, asset=None)
+    broken = broken_dependencies(root)
+    if broken:
+        raise InputError("; ".join(
+            f"{b.path}: layer not found ({b.kind} @{b.asset}@ of {b.named_by})" if b.reason == "not found"
+            else f"{b.path}: cannot be parsed ({b.kind} @{b.asset}@ of {b.named_by}): {b.reason}" for b in broken)
+            + f"; every layer of the {what} must open before a run")
+    return [layer]
 
 
 def sublayer_stack(layer: Sdf.Layer, anchor: str | os.PathLike | None = None) -> list[Sdf.Layer]:
