@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-import usdretarget.model.align as align_mod
-from usdretarget.model.align import align_init, check_connected
-from usdretarget.model.lle import build_lle_prior
+import usdretarget.model.sgplvm.init as align_mod
+from usdretarget.model.sgplvm.init import align_init, check_connected
+from usdretarget.model.sgplvm.prior import build_lle_prior
 
 
 def _one_d(seed=0, l=10, m=80, n=80):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from usdretarget.model.gen_qp import kkt_residual, solve_box_qp
+from usdretarget.model.box_qp import kkt_residual, solve_box_qp
 from usdretarget.model.generative import (
     GenerativeRetargeter,
     LinearMap,

@@ -5,8 +5,14 @@ import logging
 import numpy as np
 import pytest
 
-from usdretarget.model.gp import GPMap, robust_cholesky
+from usdretarget.model.sgplvm.gp import GPMap
 from usdretarget.model.sgplvm import SharedGPLVM, latent_rows
+
+
+def _mean_jacobian(gp, Zs, Ks):
+    """∂μ_d(z_t)/∂z_t (T, d, dz) written out: αᵀ times ∂k_j/∂z = −θ2·k_j·(z − Z_j)."""
+    Jk = -gp.theta[1] * Ks[:, :, None] * (Zs[:, None, :] - gp.Z[None, :, :])
+    return np.einsum("nd,tne->tde", gp.alpha, Jk)
 
 
 def _gp(seed=0, n=25, dz=3, d=4, theta=(0.8, 1.3, 50.0)):
@@ -56,7 +62,7 @@ def test_gradients_match_finite_differences():
     gp, rng = _gp(seed=1)
     Zs = rng.normal(size=(5, 3))
     Ks = gp.cross_kernel(Zs)
-    J = gp.mean_jacobian(Zs, Ks)
+    J = _mean_jacobian(gp, Zs, Ks)
     np.testing.assert_allclose(J, _fd(gp.mean, Zs), rtol=1e-6, atol=1e-8)
     np.testing.assert_allclose(gp.var_grad(Zs, Ks), _fd(gp.var, Zs), rtol=1e-6, atol=1e-8)
     W = rng.normal(size=(5, gp.d))
@@ -64,18 +70,6 @@ def test_gradients_match_finite_differences():
     B = rng.normal(size=(5, gp.n))
     fd = _fd(lambda Z: np.einsum("tj,tj->t", B, gp.cross_kernel(Z)), Zs)
     np.testing.assert_allclose(gp.kernel_vjp(Zs, Ks, B), fd, rtol=1e-6, atol=1e-8)
-
-
-def test_cholesky_jitter_retry(caplog):
-    v = np.array([1.0, 2.0, 3.0])
-    K = np.outer(v, v)  # rank one: not positive definite
-    with caplog.at_level(logging.WARNING, logger="usdretarget.model.gp"):
-        L, jitter = robust_cholesky(K)
-    assert jitter > 0
-    np.testing.assert_allclose(L @ L.T, K + jitter * np.eye(3), atol=1e-12)
-    assert "jitter" in caplog.text
-    with pytest.raises(np.linalg.LinAlgError):
-        robust_cholesky(-np.eye(2), max_tries=2)
 
 
 def test_duplicate_latents_with_large_precision_still_factor():

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from usdretarget.model.kernel import kernel_diag, rbf_kernel, sq_dists
+from usdretarget.model.kernel import rbf_from_sq_dists, rbf_kernel, sq_dists
 
 
 def test_sq_dists_matches_direct():
@@ -25,7 +25,6 @@ def test_rbf_kernel_values_and_noise_only_on_training_diagonal():
     assert np.allclose(Kc, 2.0 * np.exp(-0.25 * r2))  # cross kernel: no noise even for the same points
     assert np.allclose(rbf_kernel(A, A, theta, noise=True), expected)
     assert np.allclose(rbf_kernel(A, theta=theta, noise=False), Kc)
-    assert np.allclose(kernel_diag(6, theta), np.diag(expected))
-    assert np.allclose(kernel_diag(6, theta, noise=False), 2.0)
+    np.testing.assert_array_equal(rbf_from_sq_dists(sq_dists(A), theta), rbf_kernel(A, theta=theta, noise=False))  # the one RBF formula
     with pytest.raises(ValueError, match="square"):
         rbf_kernel(A, A[:3], theta, noise=True)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from usdretarget.model.lle import LLEPrior, build_lle_prior, lle_weights, nearest_neighbors, select_unlabeled
+from usdretarget.model.sgplvm.prior import LLEPrior, build_lle_prior, lle_weights, nearest_neighbors, select_unlabeled
 
 
 def _reference_weights(U, k, reg):

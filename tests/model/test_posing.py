@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from usdretarget.model.posing import complete_pose, posing_objective
+from usdretarget.model.sgplvm.posing import complete_pose, posing_objective
 from usdretarget.model.sgplvm import SharedGPLVM, latent_rows
 
 

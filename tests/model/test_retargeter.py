@@ -13,7 +13,8 @@ from usdretarget.model import (
     select_unlabeled,
     train,
 )
-from usdretarget.model import retargeter as retargeter_module
+from usdretarget.model.retargeter import DEFAULT_SIGMA_T_N
+from usdretarget.model.sgplvm import estimator as retargeter_module
 from usdretarget.model.baselines import SupervisedSGPLVM
 
 
@@ -67,7 +68,7 @@ def test_fit_equals_the_steps_chained_by_hand(data, fitted):
     np.testing.assert_array_equal(fitted.model_.theta_y, model.theta_y)
     # predict = map_source -> map_target -> inverse normalisation, with the documented defaults
     r = map_source(model, nx.transform(Xt), mode="online", sigma_c=np.sqrt(1 / model.theta_x[2]),
-                   sigma_t=retargeter_module.DEFAULT_SIGMA_T_N)
+                   sigma_t=DEFAULT_SIGMA_T_N)
     np.testing.assert_array_equal(fitted.predict(Xt), ny.inverse_transform(map_target(model, r.Z)))
 
 

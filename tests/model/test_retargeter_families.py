@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from usdretarget.model.generative import GenerativeRetargeter
-from usdretarget.model.generative_steps import generative_map_source, posterior_covariance
+from usdretarget.model.generative import map_source, posterior_covariance
 from usdretarget.model.retargeter import DEFAULT_CONFIG, PAPER_CONFIG, Retargeter
 from usdretarget.model.sgplvm import SharedGPLVM
 
@@ -177,7 +177,7 @@ def test_generative_semantics(data):
     O = ~np.isnan(X)
     assert np.sqrt(np.mean((Xc[O] - X[O]) ** 2)) < 0.1 * np.std(X[O])
     # std = sqrt(diag(H^-1)) x scale, H from the frames' own marker precisions
-    res = generative_map_source(gen, np.where(O, X, 0.0), O, times_s=np.arange(X.shape[0]) / 30.0)
+    res = map_source(gen, np.where(O, X, 0.0), O, times_s=np.arange(X.shape[0]) / 30.0)
     cov = posterior_covariance(gen, res.weights)
     _, S = r.predict(X, return_std=True)
     np.testing.assert_allclose(S[:, st.active], np.sqrt(np.diagonal(cov, axis1=1, axis2=2)) * st.scale[st.active])

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from usdretarget.model.sgplvm import SharedGPLVM, latent_rows
-from usdretarget.model.source_map import (
+from usdretarget.model.sgplvm.source_map import (
     _curvature,
     _OfflineProblem,
     _solve_frames,
@@ -15,6 +15,12 @@ from usdretarget.model.source_map import (
     map_source,
     offline_energy,
 )
+
+
+def _mean_jacobian(gp, Zs, Ks):
+    """∂μ_d(z_t)/∂z_t (T, d, dz) written out: αᵀ times ∂k_j/∂z = −θ2·k_j·(z − Z_j)."""
+    Jk = -gp.theta[1] * Ks[:, :, None] * (Zs[:, None, :] - gp.Z[None, :, :])
+    return np.einsum("nd,tne->tde", gp.alpha, Jk)
 
 
 def _problem(seed=0, dz=2, dx=45, noise=0.01, theta3=None):
@@ -113,7 +119,7 @@ def test_curvature_low_rank_correction_matches_the_dense_jacobian():
     om = np.where(rng.random((300, gp.d)) < 0.1, rng.uniform(0, 5, (300, gp.d)), 20.0)
     om[:50] = 20.0
     Ks = gp.cross_kernel(Z)
-    J = gp.mean_jacobian(Z, Ks)
+    J = _mean_jacobian(gp, Z, Ks)
     ref = np.einsum("tde,td,tdf->tef", J, om, J)
     np.testing.assert_allclose(_curvature(gp, Z, Ks, om, None, second_order=False), ref, rtol=1e-9,
                                atol=1e-10 * np.abs(ref).max())
@@ -282,7 +288,7 @@ def test_blas_is_single_threaded_inside_the_mapping(monkeypatch):
     """Small dense operations are ~10x slower multi-threaded on a small machine: the mapping limits BLAS to one
     thread around its loops."""
     threadpoolctl = pytest.importorskip("threadpoolctl")
-    import usdretarget.model.source_map as sm
+    import usdretarget.model.sgplvm.source_map as sm
 
     seen = []
     real = sm._warm_start

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from usdretarget.model.sgplvm import SharedGPLVM, latent_rows
-from usdretarget.model.target_map import map_target
+from usdretarget.model.sgplvm.target_map import map_target
 
 
 def _model(seed=0):

@@ -1,15 +1,14 @@
 import numpy as np
 import pytest
 
-from usdretarget.model.align import align_init
-from usdretarget.model.lle import build_lle_prior
+from usdretarget.model.sgplvm.init import align_init
+from usdretarget.model.sgplvm.prior import build_lle_prior
 from usdretarget.model.sgplvm import SharedGPLVM
-from usdretarget.model.train import (
+from usdretarget.model.sgplvm.init import pca_init
+from usdretarget.model.sgplvm.train import (
     GPData,
-    cholesky_jitter,
     gp_nll,
     gp_nll_grad,
-    pca_init,
     shared_energy,
     train,
 )
@@ -136,17 +135,6 @@ def test_lle_prior_gradient_by_finite_differences():
     prior = build_lle_prior(X, Y, l, n_neighbors=4)
     Z = np.random.default_rng(3).normal(size=(prior.n_latent, 3))
     assert _rel_err(_fd(prior.energy, Z), prior.grad(Z)) < RTOL
-
-
-def test_cholesky_jitter_rescues_a_singular_matrix():
-    A = np.random.default_rng(0).normal(size=(6, 2))
-    K = A @ A.T  # rank 2: not positive definite
-    c, jitter = cholesky_jitter(K)
-    assert jitter > 0 and np.allclose(c @ c.T, K + jitter * np.eye(6), atol=1e-8)
-    c0, j0 = cholesky_jitter(np.eye(3))
-    assert j0 == 0 and np.allclose(c0, np.eye(3))
-    with pytest.raises(np.linalg.LinAlgError):
-        cholesky_jitter(np.full((3, 3), np.nan))
 
 
 def _trained(max_iter=60, prior=True, callback=None, seed=0):

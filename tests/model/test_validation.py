@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from usdretarget.model._validation import (
+from usdretarget.model.validation import (
     check_array,
     check_finite,
     check_mask,

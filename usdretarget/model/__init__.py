@@ -1,30 +1,44 @@
 """The mathematics of usdretarget: pure numpy/scipy, no ``pxr``, no files, no printing.
 
-Two model families, each a chain of step functions (the node graph's ports):
+Two model families, sibling packages of the same shape (one file per step, one estimator each):
 
-- the paper's shared GPLVM (``Retargeter(config="sgplvm")`` / ``"paper"``):
-    normalize → select_unlabeled → build_lle_prior → align_init → train        (training)
-    map_source → map_target                                                    (retargeting)
-    complete_pose                                                              (posing completion)
-- the generative family, ``Retargeter()``'s measured default (:mod:`usdretarget.model.generative`, run-time steps in
-  :mod:`usdretarget.model.generative_steps`): standardize_targets → fit_pose_prior → marker_pca → loo_select /
-  fit_linear_map, then per-frame bounded MAP (solve_frames / smooth_frames).
+- :mod:`usdretarget.model.sgplvm` — the paper's shared GPLVM (``Retargeter(config="sgplvm")`` / ``"paper"``):
+    normalize → prior (select_unlabeled, build_lle_prior) → init (align_init) → train        (training)
+    source_map → target_map                                                                   (retargeting)
+    posing (complete_pose)                                                                    (posing completion)
+- :mod:`usdretarget.model.generative` — ``Retargeter()``'s measured default:
+    normalize (standardize_targets) → prior (fit_pose_prior) → init (marker_pca) → fit (loo_select, fit_linear_map),
+    source_map (bounded MAP per frame / whole shot) → target_map (Laplace posterior) → posing.
 
-:class:`Retargeter` chains exactly those steps; baselines with the same fit/predict interface are in
+Shared numerics live once: :mod:`.linalg` (jittered Cholesky), :mod:`.kernel` (RBF), :mod:`.box_qp` (the bounded frame
+solver), :mod:`.validation`, :mod:`.normalize` (``Normalizer``), :mod:`.estimator` (``MappedSource``, the base class).
+:class:`Retargeter` is the factory over the families; baselines with the same fit/predict interface are in
 :mod:`usdretarget.model.baselines` (scikit-learn, imported on demand).
 """
 
-from .align import align_init
-from .gp import GPMap
+from .estimator import MappedSource
+from .generative import GenerativeEstimator, GenerativeRetargeter
 from .kernel import rbf_kernel
-from .lle import LLEPrior, build_lle_prior, lle_weights, select_unlabeled
 from .normalize import Normalizer, normalize
-from .posing import PoseCompletion, complete_pose
 from .retargeter import Retargeter
-from .sgplvm import SharedGPLVM, latent_rows
-from .source_map import SourceMapResult, map_source
-from .target_map import map_target
-from .train import pca_init, train
+from .sgplvm import (
+    GPMap,
+    LLEPrior,
+    PoseCompletion,
+    SGPLVMEstimator,
+    SharedGPLVM,
+    SourceMapResult,
+    align_init,
+    build_lle_prior,
+    complete_pose,
+    latent_rows,
+    lle_weights,
+    map_source,
+    map_target,
+    pca_init,
+    select_unlabeled,
+    train,
+)
 
 __all__ = [
     "normalize",
@@ -45,7 +59,11 @@ __all__ = [
     "map_target",
     "complete_pose",
     "PoseCompletion",
+    "MappedSource",
     "Retargeter",
+    "SGPLVMEstimator",
+    "GenerativeEstimator",
+    "GenerativeRetargeter",
     "RidgeBaseline",
     "GPRBaseline",
     "SVRBaseline",

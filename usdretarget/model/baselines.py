@@ -16,10 +16,11 @@ import logging
 
 import numpy as np
 
-from ._validation import check_matrix, check_positive_int, check_same_rows
 from .normalize import normalize
-from .retargeter import Retargeter, child_seeds
-from .train import pca_init, train
+from .sgplvm.estimator import SGPLVMEstimator, child_seeds
+from .sgplvm.init import pca_init
+from .sgplvm.train import train
+from .validation import check_matrix, check_positive_int, check_same_rows
 
 __all__ = ["RidgeBaseline", "GPRBaseline", "SVRBaseline", "SupervisedSGPLVM"]
 
@@ -144,10 +145,10 @@ class SVRBaseline(_SklearnBaseline):
         return Y * self.y_scale_ + self.y_mean_
 
 
-class SupervisedSGPLVM(Retargeter):
+class SupervisedSGPLVM(SGPLVMEstimator):
     """The supervised shared GPLVM (the paper's baseline): the labelled pairs only, latent prior ‖Z‖²/2 (no LLE
     prior), PCA start (``pca_init``), then ``train(prior=None)``.  Same constructor, mapping and persistence as
-    :class:`Retargeter`; unlabelled data passed to ``fit`` is ignored (logged)."""
+    the shared GPLVM's estimator; unlabelled data passed to ``fit`` is ignored (logged)."""
 
     def fit(self, X_l, Y_l, X_unlabeled=None, Y_unlabeled=None, *, source_names=None, target_names=None,
             callback=None, **_ignored):
@@ -161,17 +162,8 @@ class SupervisedSGPLVM(Retargeter):
         Xn, nx = normalize(X_l, per_column=s["per_column_x"], names=source_names)
         Yn, ny = normalize(Y_l, per_column=s["per_column_y"], names=target_names)
         Z0 = pca_init(Xn, Yn, s["latent_dim"], random_state=seeds[2])
-        self.model_ = train(Xn, Yn, Z0, n_labeled=X_l.shape[0], prior=None, theta3_max=s["theta3_max"],
-                            max_iter=s["max_iter"], callback=callback, prior_weight=s["prior_weight"])
-        self.normalizer_x_, self.normalizer_y_ = nx, ny
-        self.unlabeled_index_x_ = np.zeros(0, dtype=np.intp)
-        self.unlabeled_index_y_ = np.zeros(0, dtype=np.intp)
-        self.prior_ = None
-        self.Z0_ = Z0
-        self.cv_results_ = None
-        self.n_features_in_, self.n_targets_ = nx.n_features, ny.n_features
-        self.latent_dim_ = int(s["latent_dim"])
-        self.n_neighbors_ = int(s["n_neighbors"])
-        self.settings_ = {k: v for k, v in s.items() if k != "random_state"}
-        self._resolve_noise(s)
-        return self
+        model = train(Xn, Yn, Z0, n_labeled=X_l.shape[0], prior=None, theta3_max=s["theta3_max"],
+                      max_iter=s["max_iter"], callback=callback, prior_weight=s["prior_weight"])
+        state = {"normalizer_x_": nx, "normalizer_y_": ny, "model_": model, "prior_": None, "Z0_": Z0,
+                 "unlabeled_index_x_": np.zeros(0, dtype=np.intp), "unlabeled_index_y_": np.zeros(0, dtype=np.intp)}
+        return self._set_state(state, s["latent_dim"], s["n_neighbors"])

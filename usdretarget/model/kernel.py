@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["sq_dists", "rbf_kernel", "kernel_diag"]
+__all__ = ["sq_dists", "rbf_from_sq_dists", "rbf_kernel"]
 
 
 def sq_dists(A: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
@@ -35,6 +35,15 @@ def sq_dists(A: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
     return R2
 
 
+def rbf_from_sq_dists(R2: np.ndarray, theta) -> np.ndarray:
+    """The RBF part θ1 · exp(−θ2/2 · R2) of the kernel from squared distances R2 (n, m) (a new array)."""
+    theta1, theta2 = float(theta[0]), float(theta[1])
+    K = np.multiply(R2, -0.5 * theta2)
+    np.exp(K, out=K)
+    K *= theta1
+    return K
+
+
 def rbf_kernel(A: np.ndarray, B: np.ndarray | None = None, theta=(1.0, 1.0, 100.0), *, noise: bool | None = None):
     """Kernel matrix (n, m).
 
@@ -42,21 +51,11 @@ def rbf_kernel(A: np.ndarray, B: np.ndarray | None = None, theta=(1.0, 1.0, 100.
     training covariance only); ``noise`` overrides that (True adds 1/θ3 to the diagonal of a square result,
     False never does).
     """
-    theta1, theta2, theta3 = (float(t) for t in theta)
     same = B is None
-    K = sq_dists(A, B)
-    K *= -0.5 * theta2
-    np.exp(K, out=K)
-    K *= theta1
+    K = rbf_from_sq_dists(sq_dists(A, B), theta)
     add_noise = same if noise is None else noise
     if add_noise:
         if K.shape[0] != K.shape[1]:
             raise ValueError(f"noise=True needs a square kernel, got shape {K.shape}")
-        K[np.diag_indices_from(K)] += 1.0 / theta3
+        K[np.diag_indices_from(K)] += 1.0 / float(theta[2])
     return K
-
-
-def kernel_diag(n: int, theta, *, noise: bool = True) -> np.ndarray:
-    """Diagonal of K(z, z) for n points: θ1 (+ 1/θ3 with noise) — the RBF part is θ1 at distance 0."""
-    theta1, _, theta3 = (float(t) for t in theta)
-    return np.full(int(n), theta1 + (1.0 / theta3 if noise else 0.0))

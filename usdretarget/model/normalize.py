@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from usdretarget.model._validation import check_matrix
+from .validation import check_matrix
 
 __all__ = ["Normalizer", "normalize"]
 

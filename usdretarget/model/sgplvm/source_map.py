@@ -34,20 +34,20 @@ from scipy.linalg import lapack
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
-from ._validation import check_array, check_mask
+from ..validation import check_array, check_frames, check_mask
 from .gp import GPMap
 
-__all__ = ["map_source", "SourceMapResult", "MODES", "frame_links", "frame_objective", "offline_energy"]
+__all__ = ["map_source", "source_frames", "resolve_noise", "SourceMapResult", "MODES", "DEFAULT_SIGMA_T_N",
+           "frame_links", "frame_objective", "offline_energy"]
 
 log = logging.getLogger("usdretarget.model.source_map")
 
 MODES = ("online", "offline", "independent")
+DEFAULT_SIGMA_T_N = 3.0  # [C] temporal smoothness when sigma_t=None: normalised units per second
 GAP_FACTOR = 1.5  # an interval longer than GAP_FACTOR x the median interval is a gap [C]
 OFFLINE_FTOL = 1e-9  # relative energy change at which the offline L-BFGS stops
 OFFLINE_MAXCOR = 10
-PRECOND_SECOND_ORDER = False
 WARM_ITER = 8  # Gauss-Newton iterations of the mean-only warm start
-WARM_SECOND_ORDER = True
 WARM_TOL = 3e-2
 WARM_FTOL = 1e-6
 OFFLINE_PREPOLISH = 3  # batched Newton iterations on each frame's own objective before the joint smoother
@@ -150,6 +150,35 @@ def _prepare(model_gp: GPMap, Xn, observed, sigma_c):
         raise ValueError("sigma_c must be finite and > 0")
     P = O / sc**2
     return Xo, O, P
+
+
+def source_frames(normalizer, X, observed=None):
+    """Scene-unit frames -> what :func:`map_source` takes.  X (T, dx) scene units (NaN where unobserved),
+    observed (T, dx) bool or None (= ~isnan(X)), normalizer the source space's ``Normalizer``.
+    Returns (Xn (T, dx_a) normalised active columns, masked values at the column mean; observed (T, dx_a))."""
+    X, O = check_frames(X, observed, normalizer.n_features)
+    Oa = O[:, normalizer.active]
+    if not Oa.any():
+        raise ValueError("observed: nothing is observed in the shot (no active source column has a value)")
+    return normalizer.transform(np.where(O, X, normalizer.mean)), Oa
+
+
+def resolve_noise(normalizer, model, sigma_c=None, sigma_t=None):
+    """The mapping's noise settings in normalised units per active source column: (sigma_c (dx_a,), sigma_t (dx_a,)).
+
+    sigma_c  marker noise std, scene units (scalar, (dx,) or (dx_a,)); None: the X-GP's own noise sqrt(1/θ3_X).
+    sigma_t  temporal smoothness, scene units per second; None: DEFAULT_SIGMA_T_N normalised units per second;
+             inf: no temporal term.
+    """
+    n = normalizer.n_active
+    sc = (np.full(n, float(np.sqrt(1.0 / model.theta_x[2]))) if sigma_c is None
+          else normalizer.transform_noise(sigma_c))
+    st = np.full(n, DEFAULT_SIGMA_T_N) if sigma_t is None else normalizer.transform_noise(sigma_t)
+    if np.any(~(sc > 0)) or np.any(~np.isfinite(sc)):
+        raise ValueError("sigma_c must be finite and > 0")
+    if np.any(~(st > 0)):
+        raise ValueError("sigma_t must be > 0 (inf: no temporal term)")
+    return sc, st
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -447,7 +476,7 @@ def _warm_start(gp: GPMap, Xo, O, P, sigma_c2_floor: float):
         rho = 1.0 / gp.theta[2] + sigma_c2_floor
         Qm = O[obs] / rho
         Zw, _, _ = _solve_frames(gp, Z0[obs], Xo[obs], Qm, 0.0, use_var=False, max_iter=WARM_ITER, tol=WARM_TOL,
-                                 ftol=WARM_FTOL, second_order=WARM_SECOND_ORDER)
+                                 ftol=WARM_FTOL)
         Z0[obs] = Zw
     return Z0
 
@@ -643,7 +672,7 @@ def _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter):
     # precondition with each frame's curvature (its neighbours' temporal links counted as observations):
     # z = z0 + L⁻ᵀw with H_k = L Lᵀ, so that L-BFGS sees a problem of roughly unit curvature per frame
     Qh = P + prob.ul[:, None] * tp[None, :]
-    _, _, Hp = frame_objective(gp, Z0, Xo, Qh, a, want=2, second_order=PRECOND_SECOND_ORDER)
+    _, _, Hp = frame_objective(gp, Z0, Xo, Qh, a, want=2, second_order=False)
     Linv = np.linalg.solve(np.linalg.cholesky(Hp), np.broadcast_to(np.eye(Z0.shape[1]), Hp.shape))
 
     def fun(w):

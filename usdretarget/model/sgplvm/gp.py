@@ -12,42 +12,16 @@ kernel values, it returns Σ_j B_tj ∂k_j(z_t)/∂z_t (T, dz), using ∂k_j/∂
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.linalg import cho_solve, cholesky
+from scipy.linalg import cho_solve
 
-from .kernel import rbf_kernel, sq_dists
+from ..kernel import rbf_kernel
+from ..linalg import jitter_cholesky
 
-__all__ = ["GPMap", "robust_cholesky"]
-
-log = logging.getLogger("usdretarget.model.gp")
-
-
-def robust_cholesky(K: np.ndarray, *, max_tries: int = 8) -> tuple[np.ndarray, float]:
-    """Lower Cholesky factor of the symmetric matrix K, adding jitter·mean(diag)·I (1e-10, ×10 per retry) on failure.
-
-    Returns (L, jitter added).  Raises ``np.linalg.LinAlgError`` when K stays indefinite.
-    """
-    K = np.asarray(K, dtype=np.float64)
-    try:
-        return cholesky(K, lower=True, check_finite=False), 0.0
-    except np.linalg.LinAlgError:
-        pass
-    scale = float(np.mean(np.diag(K))) if K.size else 1.0
-    if not np.isfinite(scale) or scale <= 0:
-        scale = 1.0
-    jitter = 1e-10 * scale
-    for _ in range(max_tries):
-        try:
-            L = cholesky(K + jitter * np.eye(K.shape[0]), lower=True, check_finite=False)
-            log.warning("kernel matrix needed %.3g jitter on its diagonal for the Cholesky factor", jitter)
-            return L, jitter
-        except np.linalg.LinAlgError:
-            jitter *= 10.0
-    raise np.linalg.LinAlgError(f"kernel matrix not positive definite even with {jitter / 10:.3g} jitter")
+__all__ = ["GPMap"]
 
 
 @dataclass(eq=False)
@@ -84,18 +58,9 @@ class GPMap:
         return int(self.Z.shape[1])
 
     @cached_property
-    def _factor(self):
-        L, jitter = robust_cholesky(rbf_kernel(self.Z, None, self.theta))
-        return L, jitter
-
-    @property
     def chol(self) -> np.ndarray:
-        """Lower Cholesky factor of K = K(Z, Z) + 1/θ3·I (+ jitter if one was needed)."""
-        return self._factor[0]
-
-    @property
-    def jitter(self) -> float:
-        return self._factor[1]
+        """Lower Cholesky factor of K = K(Z, Z) + 1/θ3·I (+ jitter if one was needed, ``linalg.jitter_cholesky``)."""
+        return jitter_cholesky(rbf_kernel(self.Z, None, self.theta))[0]
 
     @cached_property
     def alpha(self) -> np.ndarray:
@@ -122,10 +87,6 @@ class GPMap:
     def prior_var(self) -> float:
         """θ1 + 1/θ3: the predictive variance far from the data."""
         return float(self.theta[0] + 1.0 / self.theta[2])
-
-    @cached_property
-    def Z_sqnorm(self) -> np.ndarray:
-        return np.einsum("ij,ij->i", self.Z, self.Z)
 
     # ---- posterior -------------------------------------------------------------------------------------------
     def cross_kernel(self, Zs: np.ndarray) -> np.ndarray:
@@ -169,18 +130,3 @@ class GPMap:
         if KsKi is None:
             KsKi = Ks @ self.K_inv
         return self.kernel_vjp(Zs, Ks, -2.0 * KsKi)
-
-    def kernel_jacobian(self, Zs: np.ndarray, Ks: np.ndarray) -> np.ndarray:
-        """∂k(z_t, Z_j)/∂z_t (T, n, dz)."""
-        return (-self.theta[1]) * Ks[:, :, None] * (Zs[:, None, :] - self.Z[None, :, :])
-
-    def mean_jacobian(self, Zs: np.ndarray, Ks: np.ndarray) -> np.ndarray:
-        """∂μ_d(z_t)/∂z_t (T, d, dz) (one GEMM: αᵀ (d, n) times the kernel Jacobian)."""
-        Jk = self.kernel_jacobian(Zs, Ks)  # (T, n, dz)
-        T, n, dz = Jk.shape
-        J = self.alpha.T @ Jk.transpose(1, 0, 2).reshape(n, T * dz)  # (d, T*dz)
-        return J.reshape(self.d, T, dz).transpose(1, 0, 2)
-
-    def sq_dists_to(self, Zs: np.ndarray) -> np.ndarray:
-        """Squared distances (T, n) from test latents to the training latents."""
-        return sq_dists(np.atleast_2d(Zs), self.Z)

@@ -1,9 +1,10 @@
-"""Initial latents by semi-supervised manifold alignment (ALGORITHM.md, "Initialisation" [P: Ham, Lee & Saul 2005]).
+"""Initial latents: semi-supervised manifold alignment (ALGORITHM.md, "Initialisation" [P: Ham, Lee & Saul 2005]).
 
 H = MᵀM (N, N) is the joint alignment matrix of the LLE prior in which each labelled pair is one vertex.  Its
 eigenvectors with the smallest eigenvalues, the constant one skipped, give an embedding in which both spaces'
 neighbourhoods are preserved and labelled pairs coincide.  Each of the dz columns is then scaled to unit
-variance [C] (the scale the GP kernel initialisation θ = (1, 1, 100) expects).
+variance [C] (the scale the GP kernel initialisation θ = (1, 1, 100) expects).  ``pca_init`` is the start of the
+supervised shared GPLVM (no LLE prior).
 """
 
 from __future__ import annotations
@@ -16,18 +17,13 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import eigsh
 
-from threadpoolctl import threadpool_limits
+from ..linalg import single_thread
+from ..validation import check_matrix, check_positive_int, check_random_state
+from .prior import LLEPrior
 
-from usdretarget.model._validation import check_positive_int, check_random_state
-from usdretarget.model.lle import LLEPrior
-
-__all__ = ["align_init", "check_connected", "DENSE_MAX"]
+__all__ = ["align_init", "pca_init", "check_connected", "DENSE_MAX"]
 
 log = logging.getLogger("usdretarget.model.align")
-
-# [C] BLAS limited to one thread: these small dense products were many times slower multi-threaded on a 2-core
-# machine shared with other work
-_single_thread = threadpool_limits.wrap(limits=1)
 
 DENSE_MAX = 1500  # [C] up to this many latents a dense eigh is used; above it shift-invert eigsh
 
@@ -82,7 +78,7 @@ def check_connected(prior: LLEPrior) -> int:
     return int(n_comp)
 
 
-@_single_thread
+@single_thread
 def align_init(prior: LLEPrior, latent_dim: int = 8, *, scale: float = 1.0, random_state=None) -> np.ndarray:
     """Initial latents Z0 (N, dz) from the alignment matrix of ``prior``.
 
@@ -127,3 +123,37 @@ def align_init(prior: LLEPrior, latent_dim: int = 8, *, scale: float = 1.0, rand
     Z *= np.sign(Z[big, np.arange(dz)])
     log.debug("alignment eigenvalues %s", w)
     return np.ascontiguousarray(Z)
+
+
+@single_thread
+def pca_init(Xn, Yn, latent_dim: int = 8, *, random_state=None) -> np.ndarray:
+    """Initial latents for the supervised shared GPLVM: PCA of the joined labelled pairs [C].
+
+    Xn (l, dx), Yn (l, dy) normalised labelled rows.  Each space is divided by the square root of its total
+    variance first, so both weigh equally however many columns they have; the first dz principal components
+    are scaled to unit variance.  When dz exceeds the rank, the missing columns are small random values
+    (std 0.01, ``random_state``) so that the optimiser can grow them.  Returns Z0 (l, dz).
+    """
+    Xn = check_matrix(Xn, "Xn")
+    Yn = check_matrix(Yn, "Yn")
+    if Xn.shape[0] != Yn.shape[0]:
+        raise ValueError(f"Xn and Yn must have the same number of rows, got {Xn.shape[0]} and {Yn.shape[0]}")
+    dz = check_positive_int(latent_dim, "latent_dim")
+    blocks = []
+    for A in (Xn, Yn):
+        A = A - A.mean(axis=0)
+        tot = float(np.sum(A * A)) / max(A.shape[0], 1)
+        blocks.append(A / np.sqrt(tot) if tot > 0 else A)
+    J = np.hstack(blocks)
+    U, s, _ = np.linalg.svd(J, full_matrices=False)
+    rank = int(np.sum(s > 1e-10 * (s[0] if s.size else 1.0)))
+    k = min(dz, rank)
+    Z = np.zeros((J.shape[0], dz))
+    Z[:, :k] = U[:, :k] * s[:k]
+    if k:
+        big = np.argmax(np.abs(Z[:, :k]), axis=0)
+        Z[:, :k] *= np.sign(Z[big, np.arange(k)])
+        Z[:, :k] /= Z[:, :k].std(axis=0)
+    if k < dz:
+        Z[:, k:] = 0.01 * check_random_state(random_state).standard_normal((J.shape[0], dz - k))
+    return Z

@@ -28,23 +28,21 @@ from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg.lapack as lapack
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
-from usdretarget.model._validation import check_matrix, check_positive_int, check_random_state, check_vector
-from usdretarget.model.kernel import sq_dists
-from usdretarget.model.lle import LLEPrior
-from usdretarget.model.sgplvm import SharedGPLVM, latent_rows
+from ..kernel import rbf_from_sq_dists, sq_dists
+from ..linalg import inverse_from_cholesky, jitter_cholesky, single_thread
+from ..validation import check_matrix, check_positive_int, check_vector
+from .model import SharedGPLVM, latent_rows
+from .prior import LLEPrior
 
 __all__ = [
     "train",
-    "pca_init",
     "gp_nll",
     "gp_nll_grad",
     "shared_energy",
     "GPData",
-    "cholesky_jitter",
     "resolve_prior_weight",
     "THETA_INIT",
     "MAX_ITER",
@@ -61,43 +59,6 @@ _LOG_THETA_MAX = np.log([1e6, 1e6, np.inf])
 
 
 # ------------------------------------------------------------------------------------------------ exact GP NLL
-def cholesky_jitter(K: np.ndarray, *, max_tries: int = 6) -> tuple[np.ndarray, float]:
-    """Lower Cholesky factor of the SPD matrix K (n, n) (upper triangle zero), with jitter retries.
-
-    Tries K, then K + j·I with j = 1e-10·mean(diag K) growing ×100 per retry.  Returns (L, jitter used).
-    Raises ``np.linalg.LinAlgError`` when every retry fails.  K is not modified.
-    """
-    c, info = lapack.dpotrf(K, lower=1, clean=1, overwrite_a=0)
-    if info == 0:
-        if not np.all(np.isfinite(np.diag(c))):  # potrf passes NaN through without complaint
-            raise np.linalg.LinAlgError("kernel matrix is not finite: Cholesky impossible")
-        return c, 0.0
-    base = 1e-10 * float(np.mean(np.diag(K))) if np.all(np.isfinite(K)) else np.nan
-    if not np.isfinite(base) or base <= 0:
-        raise np.linalg.LinAlgError("kernel matrix is not finite / positive: Cholesky impossible")
-    jitter = base
-    for _ in range(max_tries):
-        Kj = K.copy()
-        Kj[np.diag_indices_from(Kj)] += jitter
-        c, info = lapack.dpotrf(Kj, lower=1, clean=1, overwrite_a=1)
-        if info == 0:
-            log.debug("Cholesky needed jitter %.3g", jitter)
-            return c, jitter
-        jitter *= 100.0
-    raise np.linalg.LinAlgError(f"kernel matrix not positive definite even with jitter {jitter / 100:.3g}")
-
-
-def _inverse_from_cholesky(c: np.ndarray, *, overwrite: bool = False) -> np.ndarray:
-    """K⁻¹ (symmetric, full) from the lower Cholesky factor c of K (LAPACK potri); c's upper triangle must be 0."""
-    Kinv, info = lapack.dpotri(c, lower=1, overwrite_c=int(overwrite))
-    if info != 0:  # pragma: no cover - potri only fails on a singular factor, which potrf excludes
-        raise np.linalg.LinAlgError(f"dpotri failed (info={info})")
-    diag = Kinv.diagonal().copy()
-    Kinv += Kinv.T  # the upper triangle is zero: lower + its transpose, diagonal counted twice
-    Kinv[np.diag_indices_from(Kinv)] = diag
-    return Kinv
-
-
 @dataclass
 class GPData:
     """What the likelihood needs of a GP's data D (N, d): d, and a factor F (N, r) with F Fᵀ = D Dᵀ.
@@ -138,23 +99,14 @@ class GPData:
 def _nll_core(Z: np.ndarray, theta: np.ndarray, data: GPData, want_grad: bool = True):
     """(nll, dZ (N, dz), dlogθ (3,)) of one GP; see the module docstring for the formulas."""
     t1, t2, t3 = theta
-    N = Z.shape[0]
-    diag = np.diag_indices(N)
-    sq = np.einsum("ij,ij->i", Z, Z)
-    R2 = Z @ Z.T
-    R2 *= -2.0
-    R2 += sq[:, None]
-    R2 += sq[None, :]
-    np.maximum(R2, 0.0, out=R2)
-    R2[diag] = 0.0
-    Kf = np.multiply(R2, -0.5 * t2)
-    np.exp(Kf, out=Kf)
-    Kf *= t1
+    diag = np.diag_indices(Z.shape[0])
+    R2 = sq_dists(Z)
+    Kf = rbf_from_sq_dists(R2, theta)  # the kernel of kernel.py, RBF part
     K = Kf.copy()
     K[diag] += 1.0 / t3
-    c, _ = cholesky_jitter(K)
+    c, _ = jitter_cholesky(K)
     logdet = 2.0 * float(np.sum(np.log(c[diag])))
-    Kinv = _inverse_from_cholesky(c, overwrite=True)
+    Kinv = inverse_from_cholesky(c, overwrite=True)
     d = data.d
     alpha = Kinv @ data.F  # K⁻¹F: ααᵀ = K⁻¹DDᵀK⁻¹
     quad = float(np.vdot(alpha, data.F))  # tr(K⁻¹DDᵀ)
@@ -187,7 +139,7 @@ def _gp_data(D=None, DDt=None, d=None) -> GPData:
     return GPData.from_gram(check_matrix(DDt, "DDt"), check_positive_int(d, "d"))
 
 
-@threadpool_limits.wrap(limits=1)
+@single_thread
 def gp_nll_grad(Z, theta, *, D=None, DDt=None, d=None):
     """NLL of one GP and its gradients: returns (nll, dZ (N, dz), dlogθ (3,)).
 
@@ -204,7 +156,7 @@ def gp_nll_grad(Z, theta, *, D=None, DDt=None, d=None):
     return _nll_core(Z, theta, data)
 
 
-@threadpool_limits.wrap(limits=1)
+@single_thread
 def gp_nll(Z, theta, *, D=None, DDt=None, d=None) -> float:
     """The NLL alone (see :func:`gp_nll_grad`)."""
     Z = check_matrix(Z, "Z")
@@ -259,7 +211,7 @@ class _Energy:
         return E, np.concatenate([gZ.ravel(), gtx, gty])
 
 
-@threadpool_limits.wrap(limits=1)
+@single_thread
 def shared_energy(Z, theta_x, theta_y, Xn_all, Yn_all, *, n_labeled: int, prior: LLEPrior | None = None,
                   prior_weight=1.0):
     """The training energy and its gradients: (E, dZ (N, dz), dlogΦ_X (3,), dlogΦ_Y (3,), (NLL_X, NLL_Y, prior)).
@@ -434,37 +386,3 @@ def _theta0(theta, name, theta3_max):
         log.info("%s: θ3=%g above theta3_max=%g, clipped", name, theta[2], theta3_max)
         theta[2] = theta3_max
     return theta
-
-
-@threadpool_limits.wrap(limits=1)
-def pca_init(Xn, Yn, latent_dim: int = 8, *, random_state=None) -> np.ndarray:
-    """Initial latents for the supervised shared GPLVM: PCA of the joined labelled pairs [C].
-
-    Xn (l, dx), Yn (l, dy) normalised labelled rows.  Each space is divided by the square root of its total
-    variance first, so both weigh equally however many columns they have; the first dz principal components
-    are scaled to unit variance.  When dz exceeds the rank, the missing columns are small random values
-    (std 0.01, ``random_state``) so that the optimiser can grow them.  Returns Z0 (l, dz).
-    """
-    Xn = check_matrix(Xn, "Xn")
-    Yn = check_matrix(Yn, "Yn")
-    if Xn.shape[0] != Yn.shape[0]:
-        raise ValueError(f"Xn and Yn must have the same number of rows, got {Xn.shape[0]} and {Yn.shape[0]}")
-    dz = check_positive_int(latent_dim, "latent_dim")
-    blocks = []
-    for A in (Xn, Yn):
-        A = A - A.mean(axis=0)
-        tot = float(np.sum(A * A)) / max(A.shape[0], 1)
-        blocks.append(A / np.sqrt(tot) if tot > 0 else A)
-    J = np.hstack(blocks)
-    U, s, _ = np.linalg.svd(J, full_matrices=False)
-    rank = int(np.sum(s > 1e-10 * (s[0] if s.size else 1.0)))
-    k = min(dz, rank)
-    Z = np.zeros((J.shape[0], dz))
-    Z[:, :k] = U[:, :k] * s[:k]
-    if k:
-        big = np.argmax(np.abs(Z[:, :k]), axis=0)
-        Z[:, :k] *= np.sign(Z[big, np.arange(k)])
-        Z[:, :k] /= Z[:, :k].std(axis=0)
-    if k < dz:
-        Z[:, k:] = 0.01 * check_random_state(random_state).standard_normal((J.shape[0], dz - k))
-    return Z

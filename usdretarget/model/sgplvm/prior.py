@@ -17,19 +17,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from threadpoolctl import threadpool_limits
+from ..kernel import sq_dists
+from ..linalg import single_thread
+from ..validation import check_matrix, check_positive_int, check_random_state
+from .model import latent_rows
 
-from usdretarget.model._validation import check_matrix, check_positive_int, check_random_state
-from usdretarget.model.kernel import sq_dists
-from usdretarget.model.sgplvm import latent_rows
-
-__all__ = ["lle_weights", "select_unlabeled", "LLEPrior", "build_lle_prior", "nearest_neighbors"]
+__all__ = ["lle_weights", "select_unlabeled", "select_training_rows", "LLEPrior", "build_lle_prior",
+           "nearest_neighbors"]
 
 log = logging.getLogger("usdretarget.model.lle")
-
-# [C] BLAS limited to one thread: these small dense products were many times slower multi-threaded on a 2-core
-# machine shared with other work
-_single_thread = threadpool_limits.wrap(limits=1)
 
 _BLOCK = 512  # rows per block of the pairwise-distance computations (memory: _BLOCK x n doubles)
 
@@ -56,7 +52,7 @@ def nearest_neighbors(U: np.ndarray, n_neighbors: int) -> np.ndarray:
     return out
 
 
-@_single_thread
+@single_thread
 def lle_weights(U, n_neighbors: int = 8, reg: float = 1e-3) -> sp.csr_matrix:
     """LLE reconstruction weights C (n, n), CSR: row i holds the weights of its k neighbours, summing to 1.
 
@@ -109,7 +105,7 @@ def _duplicate_of(U: np.ndarray, rows: np.ndarray, ref: np.ndarray, tol: float) 
     return hit
 
 
-@_single_thread
+@single_thread
 def select_unlabeled(
     U,
     *,
@@ -268,7 +264,7 @@ class LLEPrior:
         return np.asarray(self.L @ Z)
 
 
-@_single_thread
+@single_thread
 def build_lle_prior(Xn_all, Yn_all, n_labeled: int, *, n_neighbors: int = 8, reg: float = 1e-3) -> LLEPrior:
     """Build M and L from the two spaces.
 
@@ -311,3 +307,23 @@ def _check_n_labeled(n_labeled, n_rows_x: int, n_rows_y: int) -> int:
             "the first n_labeled rows of both must be the labelled pairs"
         )
     return l
+
+
+def select_training_rows(Xn_pool, Yn_pool, n_labeled: int, *, n_unlabeled: int = 100, labeled_index_x=None,
+                         labeled_index_y=None, seeds=(None, None)):
+    """The rows the GPs train on: the labelled rows of each normalised pool plus ``select_unlabeled`` draws from its
+    unlabelled rows (labelled frames named by labeled_index_x / _y and their neighbours excluded).
+
+    Xn_pool (l+m0, dx_a), Yn_pool (l+n0, dy_a) labelled rows first; seeds: the two draws' random states (X, Y).
+    Returns (Xn_all (l+m, dx_a), Yn_all (l+n, dy_a), ix (m,), iy (n,)): ix / iy index the unlabelled rows."""
+    l = int(n_labeled)
+    picked = []
+    for pool, exclude, seed in ((Xn_pool, labeled_index_x, seeds[0]), (Yn_pool, labeled_index_y, seeds[1])):
+        if pool.shape[0] > l:
+            idx = select_unlabeled(pool[l:], n_samples=n_unlabeled, exclude=exclude, reference=pool[:l],
+                                   random_state=seed)
+        else:
+            idx = np.zeros(0, dtype=np.intp)
+        picked.append((np.vstack([pool[:l], pool[l:][idx]]), idx))
+    (Xn_all, ix), (Yn_all, iy) = picked
+    return Xn_all, Yn_all, ix, iy

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validation import check_array
+from ..validation import check_array
 from .gp import GPMap
 
 __all__ = ["map_target"]

@@ -21,7 +21,7 @@ from scipy.optimize import lsq_linear
 
 __all__ = ["solve_box_qp", "kkt_residual"]
 
-log = logging.getLogger("usdretarget.model.gen_qp")
+log = logging.getLogger("usdretarget.model.box_qp")
 
 
 def _as_stack(H: np.ndarray, n: int) -> np.ndarray:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from ._validation import check_array, check_mask
+from ..validation import check_array, check_mask
 from .gp import GPMap
 from .source_map import _rest_latent, _solve_frames, frame_objective
 

@@ -19,6 +19,8 @@ __all__ = [
     "check_same_rows",
     "check_positive_int",
     "check_mask",
+    "check_frames",
+    "drop_rows",
     "check_random_state",
 ]
 
@@ -109,6 +111,22 @@ def check_mask(mask, name: str, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
+def check_frames(X, observed, n_features: int, name: str = "X"):
+    """Frames of a shot: X (T, n_features) float64 with NaN allowed where unobserved, observed (T, n_features) bool
+    or None (= ~isnan(X)).  Returns (X, observed); NaN/inf where observed -> ValueError naming frame and column."""
+    X = check_matrix(X, name, finite=False)
+    if X.shape[1] != n_features:
+        raise ValueError(f"{name} must have {n_features} column(s) (the training source width), got shape {X.shape}")
+    O = ~np.isnan(X) if observed is None else check_mask(observed, "observed", X.shape)
+    bad = O & ~np.isfinite(X)
+    if bad.any():
+        t, c = (int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(
+            f"{name} contains {int(bad.sum())} non-finite value(s) where observed (first at frame {t}, column {c})"
+        )
+    return X, O
+
+
 def check_random_state(random_state) -> np.random.Generator:
     """``None`` / int seed / ``Generator`` -> ``np.random.Generator`` (a fixed int gives reproducible results)."""
     if isinstance(random_state, np.random.Generator):
@@ -118,3 +136,19 @@ def check_random_state(random_state) -> np.random.Generator:
     if isinstance(random_state, np.random.RandomState):
         return np.random.default_rng(random_state.randint(0, 2**31 - 1))
     raise ValueError(f"random_state must be None, an int or a numpy Generator, got {random_state!r}")
+
+
+def drop_rows(U, index, name: str):
+    """U (n, d) without the rows ``index`` (e.g. the labelled frames inside the unlabelled data): returns (the kept
+    rows, or None when nothing is left or U is None; the kept row indices (k,)).  Indices outside [0, n) -> ValueError
+    naming ``name``."""
+    if U is None:
+        return None, np.zeros(0, dtype=np.intp)
+    keep = np.ones(U.shape[0], dtype=bool)
+    if index is not None:
+        idx = np.asarray(index).reshape(-1)
+        if idx.size and (idx.dtype.kind not in "iu" or idx.min() < 0 or idx.max() >= U.shape[0]):
+            raise ValueError(f"{name} must hold row indices in [0, {U.shape[0]})")
+        keep[idx] = False
+    kept = np.flatnonzero(keep)
+    return (U[kept] if kept.size else None), kept

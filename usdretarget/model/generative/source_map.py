@@ -1,0 +1,220 @@
+"""Step 5 of the generative family: source mapping — the bounded MAP pose of every frame of a shot.
+
+Each frame is the pose argmin ‖x_o − W_o yₙ − b_o‖²/(2σ²) + (yₙ − m)ᵀC⁻¹(yₙ − m)/2 inside the seen range, over the
+observed marker coordinates o only (``solve_frames``; frames sharing an observation pattern share one Hessian and
+one batched box QP, :mod:`usdretarget.model.box_qp`); an optional temporal term ‖yₙ,t − yₙ,t−1‖² / (2 (σ_t Δt)²)
+solves a whole shot jointly (``smooth_frames``).
+
+Conventions: rows are frames; markers X[t, 3m + c] in scene units; Yn (T, d) are standardised active target
+channels (the family's latent); times are seconds.
+
+Modes (the ``Retargeter``'s ``mode`` option):
+  "online"       each frame its own bounded MAP; a hidden marker coordinate counts as its last observed value with
+                 a variance growing with the time since it was seen (``hidden_marker_weights``): causal, it only
+                 reads past frames.
+  "independent"  each frame alone: hidden coordinates are dropped (the frames can be mapped in any order).
+  "offline"      as "online", then the whole shot is solved jointly with the temporal term
+                 ‖yₙ,t − yₙ,t−1‖² / (2 (σ_t Δt)²) (``smooth_frames``), σ_t = ``temporal_sigma`` in standardised
+                 target units per second.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize
+
+from ..box_qp import solve_box_qp
+from .fit import LinearMap
+from .prior import PosePrior
+from .target_map import reconstruct_markers
+
+__all__ = [
+    "GENERATIVE_MODES",
+    "GenerativeSourceMap",
+    "map_source",
+    "solve_shot",
+    "solve_frames",
+    "smooth_frames",
+    "hidden_marker_weights",
+]
+
+GENERATIVE_MODES = ("online", "offline", "independent")
+
+
+@dataclass
+class GenerativeSourceMap:
+    """Result of :func:`map_source`: Z (T, d) standardised poses (bounded MAP), X (T, dx) the model's markers
+    W Z + b (scene units; observed ones denoised, hidden ones filled), weights (T, dx) the relative precision each
+    marker coordinate had in the solve (1 observed, 0 unused, in between a hidden coordinate's pseudo-observation)."""
+
+    Z: np.ndarray
+    X: np.ndarray
+    weights: np.ndarray
+
+
+def _map_system(W_o: np.ndarray, r_o: np.ndarray, noise: float, prior: PosePrior):
+    """Hessian (d, d) and linear terms (T, d) of the per-frame MAP objective given observed rows W_o (k, d) and
+    observed residual targets r_o = x_o − b_o (T, k)."""
+    H = W_o.T @ W_o / noise + prior.precision
+    g = r_o @ W_o / noise + prior.precision @ prior.mean
+    return 0.5 * (H + H.T), g
+
+
+def _frame_groups(X, observed, weights, lmap: LinearMap, prior: PosePrior):
+    """Yield (rows, H, g) of the per-frame MAP systems.  weights (T, dx) relative precisions of each coordinate
+    (1 observed, 0 unobserved, in between a pseudo-observation) or None (then ``observed`` or everything)."""
+    T = X.shape[0]
+    if weights is None and observed is None:
+        H, g = _map_system(lmap.W, X - lmap.b, lmap.noise, prior)
+        yield np.arange(T), H, g
+        return
+    if weights is None:
+        weights = observed.astype(np.float64)
+    binary = np.all((weights == 0.0) | (weights == 1.0), axis=1)
+    rows_b = np.flatnonzero(binary)
+    if rows_b.size:
+        patterns, inverse = np.unique(weights[rows_b] > 0, axis=0, return_inverse=True)
+        inverse = np.asarray(inverse).reshape(-1)
+        for p, obs in enumerate(patterns):
+            rows = rows_b[inverse == p]
+            cols = np.flatnonzero(obs)
+            H, g = _map_system(lmap.W[cols], X[np.ix_(rows, cols)] - lmap.b[cols], lmap.noise, prior)
+            yield rows, H, g
+    rows_w = np.flatnonzero(~binary)
+    for start in range(0, rows_w.size, 256):
+        rows = rows_w[start:start + 256]
+        w = weights[rows] / lmap.noise  # (k, dx)
+        H = np.einsum("jd,kj,je->kde", lmap.W, w, lmap.W) + prior.precision
+        g = (w * (X[rows] - lmap.b)) @ lmap.W + prior.precision @ prior.mean
+        yield rows, 0.5 * (H + np.swapaxes(H, 1, 2)), g
+
+
+def solve_frames(X: np.ndarray, observed: np.ndarray | None, lmap: LinearMap, prior: PosePrior, lo, hi, *,
+                 weights: np.ndarray | None = None) -> np.ndarray:
+    """Bounded MAP pose of every frame: X (T, dx) scene units, observed (T, dx) bool or None (all) -> Yn (T, d).
+
+    Unobserved coordinates are never read (their rows of the map are dropped).  ``weights`` (T, dx), when given,
+    replaces ``observed``: the precision of each coordinate relative to 1/σ² (0 = unobserved).  Frames sharing an
+    observation pattern share one Hessian; a frame with nothing observed gets the prior's bounded mode.
+    """
+    out = np.empty((X.shape[0], lmap.W.shape[1]))
+    for rows, H, g in _frame_groups(X, observed, weights, lmap, prior):
+        out[rows] = solve_box_qp(H, g, lo, hi)
+    return out
+
+
+def _frame_terms(X, observed, lmap, prior, weights=None):
+    """Per-frame (H_t, g_t) stacks for the joint (smoothed) objective."""
+    T, d = X.shape[0], lmap.W.shape[1]
+    Hs = np.empty((T, d, d))
+    gs = np.empty((T, d))
+    for rows, H, g in _frame_groups(X, observed, weights, lmap, prior):
+        Hs[rows] = H
+        gs[rows] = g
+    return Hs, gs
+
+
+def hidden_marker_weights(X: np.ndarray, observed: np.ndarray, times_s: np.ndarray, noise: float,
+                          marker_var: np.ndarray):
+    """Pseudo-observations for hidden marker coordinates: the last observed value, trusted less the longer ago it
+    was seen (a random walk): variance σ² + min(q_j · gap_s, v_j), q_j the mean squared velocity of coordinate j
+    over the observed consecutive frames (scene units² per second), v_j its variance over the training frames.
+
+    X (T, dx) with hidden entries arbitrary (never read), observed (T, dx) bool, times_s (T,) increasing.
+    Returns (X_filled (T, dx), weights (T, dx) relative precisions: 1 observed, 0 never seen before, else < 1).
+    """
+    T = X.shape[0]
+    idx = np.where(observed, np.arange(T)[:, None], -1)
+    np.maximum.accumulate(idx, axis=0, out=idx)
+    seen = idx >= 0
+    last = np.where(seen, idx, 0)
+    X_filled = np.where(observed, X, np.take_along_axis(np.where(observed, X, 0.0), last, axis=0))
+    dt = np.diff(times_s)
+    both = observed[1:] & observed[:-1]
+    inc = np.where(both, (np.diff(np.where(observed, X, 0.0), axis=0) ** 2) / dt[:, None], 0.0)
+    q = inc.sum(axis=0) / np.maximum(both.sum(axis=0), 1)
+    gap = times_s[:, None] - times_s[last]
+    var = noise + np.minimum(q[None, :] * gap, marker_var[None, :])
+    weights = np.where(observed, 1.0, np.where(seen, noise / var, 0.0))
+    return X_filled, weights
+
+
+def smooth_frames(X, observed, lmap: LinearMap, prior: PosePrior, lo, hi, *, times_s: np.ndarray,
+                  temporal_sigma: float, Y0: np.ndarray | None = None, max_iter: int = 500,
+                  weights: np.ndarray | None = None) -> np.ndarray:
+    """Whole-shot bounded MAP with the temporal term Σ_t ‖y_t − y_{t−1}‖² / (2 (σ_t Δt_t)²).
+
+    temporal_sigma: σ_t, standardised target units per second.  times_s (T,) increasing seconds.  Solved with
+    L-BFGS-B (exact gradient, bounds native) from Y0 (default: the per-frame solution).
+    """
+    T, d = X.shape[0], lmap.W.shape[1]
+    if Y0 is None:
+        Y0 = solve_frames(X, observed, lmap, prior, lo, hi, weights=weights)
+    if T < 2:
+        return Y0
+    dt = np.diff(times_s)
+    if np.any(dt <= 0):
+        raise ValueError("times must be strictly increasing")
+    wts = 1.0 / (temporal_sigma * dt) ** 2  # (T-1,)
+    Hs, gs = _frame_terms(X, observed, lmap, prior, weights)
+
+    def fun(v):
+        Y = v.reshape(T, d)
+        HY = np.einsum("tij,tj->ti", Hs, Y)
+        D = np.diff(Y, axis=0)
+        f = 0.5 * np.sum(Y * HY) - np.sum(gs * Y) + 0.5 * np.sum(wts[:, None] * D**2)
+        G = HY - gs
+        WD = wts[:, None] * D
+        G[1:] += WD
+        G[:-1] -= WD
+        return f, G.ravel()
+
+    bounds = np.column_stack([np.tile(lo, T), np.tile(hi, T)])
+    res = minimize(fun, np.clip(Y0, lo, hi).ravel(), jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": max_iter, "ftol": 1e-13, "gtol": 1e-9})
+    return res.x.reshape(T, d)
+
+
+def solve_shot(gen, X: np.ndarray, observed: np.ndarray, times_s: np.ndarray, *, walk: bool = True,
+               temporal_sigma: float | None = None) -> GenerativeSourceMap:
+    """The bounded MAP poses of a shot on a fitted model ``gen`` (``GenerativeRetargeter``).  X (T, dx) scene units
+    (values where ~observed never read), observed (T, dx) bool, times_s (T,) increasing seconds.  walk: hidden
+    coordinates as pseudo-observations (``hidden_marker_weights``), else dropped; temporal_sigma: None (frames
+    alone) or σ_t of the whole-shot smoothing (``smooth_frames``)."""
+    observed = np.asarray(observed, dtype=bool)
+    Xf = np.where(observed, X, 0.0)
+    obs = None if observed.all() else observed
+    weights = None
+    if obs is not None and walk and Xf.shape[0] > 1:
+        Xf, weights = hidden_marker_weights(Xf, obs, times_s, gen.map_.noise, gen.marker_var_)
+    lo, hi = gen.lower_, gen.upper_
+    Z = solve_frames(Xf, obs, gen.map_, gen.prior_, lo, hi, weights=weights)
+    if temporal_sigma is not None:
+        Z = smooth_frames(Xf, obs, gen.map_, gen.prior_, lo, hi, times_s=times_s,
+                          temporal_sigma=float(temporal_sigma), Y0=Z, weights=weights)
+    if weights is None:
+        weights = observed.astype(np.float64)
+    return GenerativeSourceMap(Z=Z, X=reconstruct_markers(gen, Z), weights=weights)
+
+
+def map_source(gen, X: np.ndarray, observed: np.ndarray, *, times_s: np.ndarray, mode: str = "online",
+               temporal_sigma: float = 30.0) -> GenerativeSourceMap:
+    """Bounded MAP poses of a shot.  X (T, dx) scene units (values where ~observed are never read), observed
+    (T, dx) bool, times_s (T,) strictly increasing seconds, mode in GENERATIVE_MODES (see the module doc),
+    temporal_sigma σ_t (standardised target units per second, "offline" only; inf = no temporal term)."""
+    if mode not in GENERATIVE_MODES:
+        raise ValueError(f"mode must be one of {GENERATIVE_MODES}, got {mode!r}")
+    smooth = None
+    if mode == "offline" and np.isfinite(temporal_sigma):
+        if not temporal_sigma > 0:
+            raise ValueError(f"temporal_sigma must be > 0, got {temporal_sigma!r}")
+        smooth = float(temporal_sigma)
+    return solve_shot(_fitted(gen), X, observed, times_s, walk=mode != "independent", temporal_sigma=smooth)
+
+
+def _fitted(gen):
+    if not hasattr(gen, "map_") or not hasattr(gen, "prior_"):
+        raise ValueError("gen must be a fitted GenerativeRetargeter")
+    return gen
