@@ -4,7 +4,8 @@ Training:  StandardizeTargets -> FitPosePrior -> MarkerPCA -> FitLinearMap (leav
            assembles the fitted Retargeter, as ``Retargeter().fit`` on the same TrainingData)
 Mapping:   GenerativeSourceMap (bounded MAP per frame / whole shot, cleaned markers) -> GenerativeTargetMap
            (parameters, Laplace variance and std); GenerativeCompletePose (posing completion).
-Each node calls the step functions of ``usdretarget.model.generative`` / ``generative_steps``; markers in meters.
+Each node calls the step functions of ``usdretarget.model.generative`` (or the fitted estimator's public
+methods); markers in meters.  The trained model travels as a ``GenerativeModel``.
 """
 
 from __future__ import annotations
@@ -16,20 +17,23 @@ import numpy as np
 
 from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port
-from usdretarget_nodes.mapping import FrameLatents, SourceMap, _model_columns
+from usdretarget_nodes.mapping import FrameLatents, SourceMap
+from usdretarget_nodes.types import (GENERATIVE_MODEL, check_model, cleaned_markers, known_pose, model_input,
+                                     source_columns)
 
 log = logging.getLogger("usdretarget.nodes.generative")
 
 
 def _gen_default(name):
-    from usdretarget.model.retargeter import _GEN_DEFAULTS
+    """The default of a generative-family setting (GenerativeEstimator's constructor)."""
+    from usdretarget.model.generative import GenerativeEstimator
 
-    return _GEN_DEFAULTS[name]
+    return GenerativeEstimator().get_params()[name]
 
 
 @dataclass
 class StandardizedTargets:
-    """Target space of the generative family: standardizer (TargetStandardizer), Yn_l (l, d) labelled and Yn_all
+    """Target space of the generative family: standardizer (a per-column Normalizer), Yn_l (l, d) labelled and Yn_all
     (l + n, d) all poses, standardised active channels; index_y: rows of TrainingData.Y_u used."""
 
     standardizer: object
@@ -70,10 +74,11 @@ class GenerativeLatents(FrameLatents):
 
 
 def _kept_rows(n, index, where):
-    from usdretarget.model.retargeter import _drop_rows
+    """Rows of an n-row unlabelled block that are not labelled frames (``index``)."""
+    from usdretarget.model.validation import drop_rows
 
     try:
-        return _drop_rows(np.zeros((n, 0)), index, where)[1]
+        return drop_rows(np.zeros((n, 0)), index, where)[1]
     except ValueError as exc:
         raise InputError(f"{where}: {exc}") from None
 
@@ -105,26 +110,22 @@ class FitPosePrior(Node):
     doc = "Gaussian prior over the standardised poses (covariance shrunk towards I) and each channel's seen range."
     inputs = (
         Port("targets", "StandardizedTargets", required=True),
-        Port("shrinkage", "double", _gen_default("prior_shrinkage"), doc="shrinkage of the covariance towards I"),
-        Port("priorWeight", "double", _gen_default("prior_weight"), doc="multiplier of the prior precision"),
+        Port("shrinkage", "double", _gen_default("pose_prior_shrinkage"), doc="shrinkage of the covariance towards I"),
+        Port("priorWeight", "double", _gen_default("pose_prior_weight"), doc="multiplier of the prior precision"),
         Port("rangeMargin", "double", -1.0 if _gen_default("range_margin") is None else _gen_default("range_margin"),
              doc="widening of each seen range, fraction of its width (negative: unbounded)"),
     )
     outputs = (Port("poseModel", "PoseModel"),)
 
     def compute(self, ctx, targets, shrinkage, priorWeight, rangeMargin):
-        from usdretarget.model.generative import fit_pose_prior, seen_bounds
+        from usdretarget.model.generative import fit_pose_prior, pose_bounds
 
-        Yn = targets.Yn_all
+        Yn, margin = targets.Yn_all, (None if rangeMargin < 0 else float(rangeMargin))
         try:
             prior = fit_pose_prior(Yn, shrinkage=float(shrinkage), weight=float(priorWeight))
         except ValueError as exc:
             raise InputError(f"{self.prim_path}: {exc}") from None
-        if rangeMargin < 0:
-            margin, lo, hi = None, np.full(Yn.shape[1], -np.inf), np.full(Yn.shape[1], np.inf)
-        else:
-            margin = float(rangeMargin)
-            lo, hi = seen_bounds(Yn, margin=margin)
+        lo, hi = pose_bounds(Yn, margin)
         return {"poseModel": PoseModel(prior, lo, hi, float(shrinkage), float(priorWeight), margin)}
 
 
@@ -164,58 +165,37 @@ class FitLinearMap(Node):
         Port("tau", "double", -1.0, doc="prior scale of the map (negative: leave-one-out, with noise)"),
         Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory"),
     )
-    outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter (generative family)"),)
+    outputs = (Port("model", GENERATIVE_MODEL, doc="a fitted generative-family estimator (GenerativeEstimator)"),)
 
     def compute(self, ctx, training, targets, poseModel, markerSpace, channelWeighting, noise, tau, modelPath):
-        from usdretarget.model.generative import channel_relevance, fit_linear_map, loo_select
-        from usdretarget.model.generative_steps import assemble_generative
-        from usdretarget.model.retargeter import Retargeter
+        from usdretarget.model.generative import GenerativeEstimator, assemble_generative, channel_weights, fit_map
 
         if (noise < 0) != (tau < 0):
             raise InputError(f"{self.prim_path}: noise and tau must be given together (or both negative)")
         pm, ms, tg = poseModel, markerSpace, targets
-        if channelWeighting == "range":
-            rel = channel_relevance(tg.Yn_all)
-            F, cw = np.diag(rel), rel**2 / np.mean(rel**2)
-        else:
-            rel, F, cw = np.ones(tg.Yn_all.shape[1]), None, None
-        hyper = {"prior_shrinkage": pm.shrinkage, "prior_weight": pm.weight, "range_margin": pm.margin,
-                 "channel_weighting": str(channelWeighting)}
+        fixed = {} if noise < 0 else {"noise": float(noise), "tau": float(tau)}
         try:
-            if noise < 0:
-                nz, ta, scores = loo_select(ms.X_l, tg.Yn_l, ms.pca, pm.prior, pm.lower, pm.upper,
-                                            channel_weights=cw, features=F)
-            else:
-                nz, ta, scores = float(noise), float(tau), None
-                hyper.update(noise=nz, tau=ta)
-            lmap = fit_linear_map(ms.X_l, tg.Yn_l, ms.pca, noise=nz, tau=ta, features=F)
+            rel, F, cw = channel_weights(tg.Yn_all, str(channelWeighting))
+            lmap, scores = fit_map(ms.X_l, tg.Yn_l, ms.pca, pm.prior, pm.lower, pm.upper, features=F,
+                                   channel_weights=cw, **fixed)
         except ValueError as exc:
             raise InputError(f"{self.prim_path}: {exc}") from None
         gen = assemble_generative(standardizer=tg.standardizer, prior=pm.prior, lower=pm.lower, upper=pm.upper,
                                   pca=ms.pca, marker_var=ms.marker_var, relevance=rel, linear_map=lmap,
-                                  loo_scores=scores, **hyper)
-        params = {"pose_prior_shrinkage": pm.shrinkage, "pose_prior_weight": pm.weight, "range_margin": pm.margin,
-                  "channel_weighting": str(channelWeighting)}
-        if noise >= 0:
-            params.update(noise=nz, tau=ta)
-        r = Retargeter.from_generative(gen, source_names=training.source_names, target_names=training.target_names,
-                                       unlabeled_index_x=ms.index_x, unlabeled_index_y=tg.index_y, **params)
+                                  loo_scores=scores, prior_shrinkage=pm.shrinkage, prior_weight=pm.weight,
+                                  range_margin=pm.margin, channel_weighting=str(channelWeighting), **fixed)
+        r = GenerativeEstimator.from_model(
+            gen, source_names=training.source_names, target_names=training.target_names,
+            unlabeled_index_x=ms.index_x, unlabeled_index_y=tg.index_y, pose_prior_shrinkage=pm.shrinkage,
+            pose_prior_weight=pm.weight, range_margin=pm.margin, channel_weighting=str(channelWeighting), **fixed)
         ctx.report("training", f"{tg.Yn_l.shape[0]} labels + {ms.index_x.size} / {tg.index_y.size} unlabelled, "
-                   f"generative: noise {nz:.3g} m², tau {ta:.3g}")
+                   f"generative: noise {lmap.noise:.3g} m², tau {lmap.tau:.3g}")
         if modelPath:
             from usdretarget.usd.model_io import save_retargeter
 
             save_retargeter(modelPath, r, input_hash=self.key, meters_per_unit=1.0)
             ctx.report("files", [modelPath])
         return {"model": r}
-
-
-def _check_generative(model, where):
-    from usdretarget.model.generative import GenerativeRetargeter
-
-    if not isinstance(getattr(model, "model_", None), GenerativeRetargeter):
-        raise InputError(f"{where}.inputs:model: not a generative-family model (use SourceMap/TargetMap for the "
-                         "shared GPLVM)")
 
 
 class GenerativeSourceMap(Node):
@@ -226,7 +206,7 @@ class GenerativeSourceMap(Node):
            "(the model's markers: observed ones denoised, occlusions filled) written beside the capture.")
     writes_output = True
     inputs = (
-        Port("model", "RetargetModel", required=True),
+        model_input(GENERATIVE_MODEL),
         Port("markers", "MarkerSet|ParameterSource", required=True, doc="the shot's source: the (stabilised) MarkerSet, or a "
              "ParameterSource (ReadSourceParameters; no cleaned markers then)"),
         Port("transforms", "HeadTransforms", doc="head transforms to put the cleaned markers back in capture space"),
@@ -243,36 +223,21 @@ class GenerativeSourceMap(Node):
     )
 
     def compute(self, ctx, model, markers, transforms, mode, temporalSigma, writeCleaned, cleanedPath):
-        from dataclasses import replace
+        from usdretarget.model.generative import map_source
 
-        from usdretarget.model.generative_steps import generative_map_source
-        from usdretarget_nodes.types import coordinate_names, source_units_are_meters
-
-        _check_generative(model, self.prim_path)
-        X, O = _model_columns(model, markers, self.prim_path)
+        model = check_model(model, "generative", self.prim_path)
+        X, O = source_columns(model, markers, self.prim_path)
         sigma = float(model.temporal_sigma) if temporalSigma < 0 else float(temporalSigma)
         with ctx.bar(markers.n_frames, "mapping") as bar:
             try:
                 if not O.any():
                     raise ValueError("nothing is observed in the shot")
-                res = generative_map_source(model.model_, X, O, times_s=markers.seconds, mode=str(mode),
-                                            temporal_sigma=sigma)
+                res = map_source(model.model_, X, O, times_s=markers.seconds, mode=str(mode), temporal_sigma=sigma)
             except ValueError as exc:
                 raise InputError(f"{self.prim_path}: {exc}") from None
             bar.update(markers.n_frames)
-        names = model.normalizer_x_.names
-        cleaned = None  # only when the source is markers and the model's columns are whole markers (x, y, z)
-        if not source_units_are_meters(markers):
-            pass
-        elif names is None:
-            cleaned = replace(markers, points=res.X.reshape(markers.n_frames, -1, 3), valid=np.ones_like(markers.valid))
-        else:
-            model_markers = tuple(dict.fromkeys(n.rsplit(".", 1)[0] for n in names))
-            if coordinate_names(model_markers) == tuple(names):
-                sub = markers.select(list(model_markers))
-                cleaned = replace(sub, points=res.X.reshape(markers.n_frames, -1, 3), valid=np.ones_like(sub.valid))
         lat = GenerativeLatents(res.Z, markers.times.copy(), markers.seconds.copy(), res.weights)
-        return {"latents": lat, "cleaned": cleaned}
+        return {"latents": lat, "cleaned": cleaned_markers(markers, model.source_names_, res.X)}
 
     write = SourceMap.write
 
@@ -282,7 +247,7 @@ class GenerativeTargetMap(Node):
     version = 1
     doc = ("Character parameters from the standardised poses, with the Laplace posterior variance of the MAP "
            "(mean over channels, standardised) and the std of each parameter (parameter units).")
-    inputs = (Port("model", "RetargetModel", required=True), Port("latents", "GenerativeLatents", required=True))
+    inputs = (model_input(GENERATIVE_MODEL), Port("latents", "GenerativeLatents", required=True))
     outputs = (
         Port("animation", "ParameterTrack", doc="values (T, P) in parameter units at the shot's time codes"),
         Port("variance", "FrameVariance", doc="(T,) posterior variance, standardised units (mean over channels)"),
@@ -290,17 +255,12 @@ class GenerativeTargetMap(Node):
     )
 
     def compute(self, ctx, model, latents):
-        from usdretarget.model.generative_steps import posterior_covariance
         from usdretarget.usd.rigs import ParameterTrack
 
-        _check_generative(model, self.prim_path)
-        gen, ny = model.model_, model.normalizer_y_
-        Y = gen.standardizer_.inverse_transform(latents.Z)
-        cov = posterior_covariance(gen, latents.weights)
-        diag = np.diagonal(cov, axis1=1, axis2=2)
-        names = ny.names if ny.names is not None else tuple(f"p{k}" for k in range(Y.shape[1]))
-        return {"animation": ParameterTrack(names, Y, latents.times), "variance": diag.mean(axis=1),
-                "stddev": ny.inverse_transform_std(np.sqrt(diag))}
+        model = check_model(model, "generative", self.prim_path)
+        Y, var, std = model.map_target(latents.Z, return_var=True, return_std=True, observed=latents.weights)
+        names = model.target_names_ or tuple(f"p{k}" for k in range(Y.shape[1]))
+        return {"animation": ParameterTrack(names, Y, latents.times), "variance": var, "stddev": std}
 
 
 class GenerativeCompletePose(Node):
@@ -308,36 +268,20 @@ class GenerativeCompletePose(Node):
     version = 1
     doc = "Posing completion: the pose prior conditioned on the parameters the animator fixed, inside the seen range."
     inputs = (
-        Port("model", "RetargetModel", required=True),
+        model_input(GENERATIVE_MODEL),
         Port("knownNames", "token[]", (), doc="parameters the animator fixed"),
         Port("knownValues", "double[]", (), doc="their values (parameter units), same order"),
     )
     outputs = (Port("pose", "ParameterTrack", doc="one row: every parameter (known ones kept exactly)"),)
 
     def compute(self, ctx, model, knownNames, knownValues):
-        from usdretarget.model.generative_steps import complete_pose_generative
         from usdretarget.usd.rigs import ParameterTrack
 
-        _check_generative(model, self.prim_path)
-        gen, ny = model.model_, model.normalizer_y_
-        names = tuple(ny.names or ())
-        values_in = np.asarray(knownValues, dtype=np.float64).reshape(-1)
-        if len(knownNames) != values_in.size:
-            raise InputError(f"{self.prim_path}: {len(knownNames)} knownNames but {values_in.size} knownValues")
-        unknown = [n for n in knownNames if n not in names]
-        if unknown:
-            raise InputError(f"{self.prim_path}.inputs:knownNames: the model has no parameters {unknown}")
-        known = np.zeros(ny.n_features, dtype=bool)
-        values = ny.mean.copy()
-        for n, v in zip(knownNames, values_in):
-            known[names.index(n)] = True
-            values[names.index(n)] = v
-        st = gen.standardizer_
-        yn = complete_pose_generative(gen, st.transform(values[None])[0], known[st.active])
-        y = st.inverse_transform(yn[None])[0]
-        y[known] = values[known]
+        model = check_model(model, "generative", self.prim_path)
+        values, known = known_pose(model, knownNames, knownValues, self.prim_path)
+        y = model.complete_pose(values, known)
         t = ctx.stage.GetStartTimeCode() if ctx.stage is not None else 0.0
-        return {"pose": ParameterTrack(names, y[None], [t])}
+        return {"pose": ParameterTrack(tuple(model.target_names_ or ()), y[None], [t])}
 
 
 NODE_TYPES = (StandardizeTargets, FitPosePrior, MarkerPCA, FitLinearMap, GenerativeSourceMap, GenerativeTargetMap,

@@ -13,14 +13,14 @@ import numpy as np
 
 from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port
-from usdretarget.model.train import MAX_ITER
-from usdretarget_nodes.types import NormalizedData, Selection
+from usdretarget.model.sgplvm import MAX_ITER
+from usdretarget_nodes.types import ANY_MODEL, SGPLVM_MODEL, NormalizedData, Selection
 
 log = logging.getLogger("usdretarget.nodes.learn")
 
 
 def _seeds(random_state: int) -> list[int]:
-    from usdretarget.model.retargeter import child_seeds
+    from usdretarget.model.sgplvm import child_seeds
 
     return child_seeds(int(random_state), 4)
 
@@ -42,11 +42,12 @@ class Normalize(Node):
     )
 
     def compute(self, ctx, training, perColumnX, perColumnY):
-        from usdretarget.model.normalize import normalize
+        from usdretarget.model.sgplvm import normalize_pools
 
         t = training
-        Xn, nx = normalize(np.vstack([t.X_l, t.X_u]), per_column=bool(perColumnX), names=t.source_names)
-        Yn, ny = normalize(np.vstack([t.Y_l, t.Y_u]), per_column=bool(perColumnY), names=t.target_names)
+        Xn, Yn, nx, ny = normalize_pools(t.X_l, t.Y_l, t.X_u, t.Y_u, per_column_x=bool(perColumnX),
+                                         per_column_y=bool(perColumnY), source_names=t.source_names,
+                                         target_names=t.target_names)
         data = NormalizedData(Xn, Yn, t.X_l.shape[0], t.labeled_index_x, t.labeled_index_y)
         return {"normalized": data, "normalizerX": nx, "normalizerY": ny}
 
@@ -64,26 +65,16 @@ class BuildLLEPrior(Node):
     outputs = (Port("prior", "LLEPrior"), Port("selection", "Selection"))
 
     def compute(self, ctx, normalized, nNeighbors, nUnlabeled, randomState):
-        from usdretarget.model.lle import build_lle_prior, select_unlabeled
+        from usdretarget.model.sgplvm import build_lle_prior, select_training_rows
 
-        d = normalized
-        l = d.n_labeled
-        seeds = _seeds(randomState)
-        Xn_l, Yn_l = d.Xn_pool[:l], d.Yn_pool[:l]
-        if d.Xn_pool.shape[0] > l:
-            ix = select_unlabeled(d.Xn_pool[l:], n_samples=int(nUnlabeled), exclude=d.labeled_index_x,
-                                  reference=Xn_l, random_state=seeds[0])
-        else:
-            ix = np.zeros(0, dtype=np.intp)
-        if d.Yn_pool.shape[0] > l:
-            iy = select_unlabeled(d.Yn_pool[l:], n_samples=int(nUnlabeled), exclude=d.labeled_index_y,
-                                  reference=Yn_l, random_state=seeds[1])
-        else:
-            iy = np.zeros(0, dtype=np.intp)
-        sel = Selection(np.vstack([Xn_l, d.Xn_pool[l:][ix]]), np.vstack([Yn_l, d.Yn_pool[l:][iy]]), l, ix, iy,
-                        n_neighbors=int(nNeighbors), n_unlabeled=int(nUnlabeled), random_state=int(randomState))
+        d, l = normalized, normalized.n_labeled
+        Xn_all, Yn_all, ix, iy = select_training_rows(d.Xn_pool, d.Yn_pool, l, n_unlabeled=int(nUnlabeled),
+                                                      labeled_index_x=d.labeled_index_x,
+                                                      labeled_index_y=d.labeled_index_y, seeds=_seeds(randomState))
+        sel = Selection(Xn_all, Yn_all, l, ix, iy, n_neighbors=int(nNeighbors), n_unlabeled=int(nUnlabeled),
+                        random_state=int(randomState))
         try:
-            prior = build_lle_prior(sel.Xn_all, sel.Yn_all, l, n_neighbors=int(nNeighbors))
+            prior = build_lle_prior(Xn_all, Yn_all, l, n_neighbors=int(nNeighbors))
         except ValueError as exc:
             raise InputError(f"{self.prim_path}: {exc}") from None
         return {"prior": prior, "selection": sel}
@@ -101,7 +92,7 @@ class AlignInit(Node):
     outputs = (Port("latents", "Latents", doc="Z0 (N, dz)"),)
 
     def compute(self, ctx, prior, latentDim, randomState):
-        from usdretarget.model.align import align_init
+        from usdretarget.model.sgplvm import align_init
 
         try:
             Z0 = align_init(prior, int(latentDim), random_state=_seeds(randomState)[2])
@@ -112,7 +103,7 @@ class AlignInit(Node):
 
 class TrainSGPLVM(Node):
     type_name = "TrainSGPLVM"
-    version = 1
+    version = 2  # two defaults changed after version 1
     doc = ("Train the shared GPLVM and write the model layer; skipped when the model layer's stored input hash "
            "equals this node's cache key (inputs unchanged).")
     inputs = (
@@ -127,7 +118,7 @@ class TrainSGPLVM(Node):
                                                "dx + dy)"),
         Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory"),
     )
-    outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter"),)
+    outputs = (Port("model", SGPLVM_MODEL, doc="a fitted shared-GPLVM estimator (SGPLVMEstimator)"),)
 
     def lookup(self, ctx, key, **literals):
         path = literals.get("modelPath") or ""
@@ -150,7 +141,7 @@ class TrainSGPLVM(Node):
                 modelPath):
         import time
 
-        from usdretarget.model.train import train
+        from usdretarget.model.sgplvm import SGPLVMEstimator, train
 
         sel = selection
         if priorWeight < 0:
@@ -173,10 +164,11 @@ class TrainSGPLVM(Node):
         except ValueError as exc:
             raise InputError(f"{self.prim_path}: {exc}") from None
         seconds = time.perf_counter() - start
-        r = assemble_retargeter(
-            normalizerX, normalizerY, sel, prior, latents, model, latent_dim=latents.shape[1],
-            n_neighbors=sel.n_neighbors, n_unlabeled=sel.n_unlabeled, max_iter=int(maxIter),
-            theta3_max=float(theta3Max), random_state=sel.random_state, prior_weight=prior_weight,
+        r = SGPLVMEstimator.from_steps(
+            normalizerX, normalizerY, prior, latents, model, unlabeled_index_x=sel.index_x,
+            unlabeled_index_y=sel.index_y, n_neighbors=sel.n_neighbors, n_unlabeled=sel.n_unlabeled,
+            max_iter=int(maxIter), theta3_max=float(theta3Max), random_state=sel.random_state,
+            prior_weight=prior_weight,
         )
         ctx.report("training", f"{sel.n_labeled} labels + {sel.index_x.size} / {sel.index_y.size} unlabelled, "
                    f"{model.n_iter} iterations in {seconds:.1f} s")
@@ -184,7 +176,7 @@ class TrainSGPLVM(Node):
             from usdretarget.usd.model_io import save_retargeter
 
             save_retargeter(modelPath, r, input_hash=self.key, meters_per_unit=1.0,
-                            source_names=r.normalizer_x_.names, target_names=r.normalizer_y_.names)
+                            source_names=r.source_names_, target_names=r.target_names_)
             ctx.report("files", [modelPath])
         return {"model": r}
 
@@ -195,7 +187,7 @@ class LoadModel(Node):
     doc = "A trained model from a model layer (train once, map many shots)."
     reads_scene = True  # its key covers the model's content
     inputs = (Port("modelPath", "asset", required=True, doc="model layer written by TrainSGPLVM"),)
-    outputs = (Port("model", "RetargetModel", doc="a fitted usdretarget.Retargeter"),)
+    outputs = (Port("model", ANY_MODEL, doc="a fitted estimator of either family (checked by the mapping nodes)"),)
 
     def compute(self, ctx, modelPath):
         from usdretarget.usd.model_io import load_retargeter
@@ -205,35 +197,6 @@ class LoadModel(Node):
         r = load_retargeter(modelPath, meters_per_unit=1.0)  # the built-in nodes train on markers in meters
         ctx.report("training", f"model loaded from {modelPath}")
         return {"model": r}
-
-
-def assemble_retargeter(nx, ny, selection, prior, Z0, model, *, latent_dim, n_neighbors, n_unlabeled, max_iter,
-                        theta3_max, random_state, prior_weight=1.0):
-    """A fitted ``Retargeter`` from the step results (the attributes ``Retargeter.fit`` would set)."""
-    from usdretarget.model.retargeter import Retargeter
-
-    def per_column(nz) -> bool:
-        active = nz.scale[nz.active]
-        return bool(active.size and not np.allclose(active, active[0]))
-
-    r = Retargeter(config="sgplvm", latent_dim=latent_dim, n_neighbors=n_neighbors, per_column_x=per_column(nx),
-                   per_column_y=per_column(ny), n_unlabeled=n_unlabeled, max_iter=max_iter, theta3_max=theta3_max,
-                   random_state=random_state, prior_weight=prior_weight)
-    state = {
-        "normalizer_x_": nx, "normalizer_y_": ny, "unlabeled_index_x_": selection.index_x,
-        "unlabeled_index_y_": selection.index_y, "prior_": prior, "Z0_": Z0, "model_": model,
-        "n_features_in_": nx.n_features, "n_targets_": ny.n_features,
-    }
-    for k, v in state.items():
-        setattr(r, k, v)
-    r.family_ = "sgplvm"
-    r.cv_results_ = None
-    r.latent_dim_ = int(latent_dim)
-    r.n_neighbors_ = int(n_neighbors)
-    s = r._settings()
-    r.settings_ = {k: v for k, v in s.items() if k != "random_state"}
-    r._resolve_noise(s)
-    return r
 
 
 NODE_TYPES = (Normalize, BuildLLEPrior, AlignInit, TrainSGPLVM, LoadModel)

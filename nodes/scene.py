@@ -43,61 +43,22 @@ class ReadMarkers(Node):
 
 def _animation_path(ctx, targets, what: str, where: str) -> str:
     """The SkelAnimation at (or bound to) the single target of ``inputs:<what>``."""
-    from pxr import UsdSkel
+    from usdretarget.usd.animation import animation_path
 
-    from usdretarget.usd.rigs import resolve_animation
-
-    target = _one(targets, what, where)
-    prim = ctx.stage.GetPrimAtPath(target)
-    if not prim:
-        raise InputError(f"{where}.inputs:{what}: no prim at {target}")
-    if prim.IsA(UsdSkel.Animation):
-        return target
-    anim = resolve_animation(ctx.stage, target)
-    if anim is None:
-        raise InputError(f"{where}.inputs:{what}: {target} has no SkelAnimation bound")
-    return str(anim.GetPath())
+    return animation_path(ctx.stage, _one(targets, what, where), f"{where}.inputs:{what}")
 
 
 def read_source_parameters(stage, anim_path: str, *, extra_parameters=(), include=None, exclude=None,
                            valid_attribute: str = "retarget:valid", where: str = "") -> ParameterSource:
-    """A SkelAnimation's blendShapeWeights (+ named float attributes on it) as a ParameterSource.
+    """A SkelAnimation's blendShapeWeights (+ named float attributes on it) as a ParameterSource
+    (``usdretarget.usd.animation.read_animation_curves``: rows where ``valid_attribute`` is False, and NaN values,
+    are unobserved)."""
+    from usdretarget.usd.animation import read_animation_curves
 
-    Frames: the union of the time samples of the weights, the extra attributes and ``valid_attribute``; rows
-    where ``valid_attribute`` (a time-sampled bool, as written by ``import-llf``) is False, and NaN values, are
-    unobserved. Without that attribute every row is observed.
-    """
-    from pxr import Usd, UsdSkel
-
-    from usdretarget.usd.rigs import read_parameters
-
-    prim = stage.GetPrimAtPath(anim_path)
-    attrs = [UsdSkel.Animation(prim).GetBlendShapeWeightsAttr()]
-    for name in extra_parameters:
-        attr = prim.GetAttribute(name)
-        if not attr:
-            raise InputError(f"{where}.inputs:extraParameters: {anim_path} has no attribute {name!r}")
-        attrs.append(attr)
-    valid_attr = prim.GetAttribute(valid_attribute) if valid_attribute else None
-    if valid_attr:
-        attrs.append(valid_attr)
-    times = sorted({float(t) for a in attrs for t in a.GetTimeSamples()})
-    if not times:
-        raise InputError(f"{where}: {anim_path} has no time samples to use as a source")
-    track = read_parameters(stage, anim_path, times=times, include=include, exclude=exclude)
-    values = track.values
-    names = track.names
-    if extra_parameters:
-        extra = read_parameters(stage, {n: f"{anim_path}.{n}" for n in extra_parameters}, times=times)
-        values, names = np.hstack([values, extra.values]), names + extra.names
-    rows = np.ones(len(times), dtype=bool)
-    if valid_attr:
-        q = Usd.AttributeQuery(valid_attr)
-        rows = np.array([bool(q.Get(Usd.TimeCode(t))) if q.Get(Usd.TimeCode(t)) is not None else True
-                         for t in times])
-    valid = rows[:, None] & np.isfinite(values)
-    return ParameterSource(names, np.where(valid, values, 0.0), valid, np.asarray(times),
-                           float(stage.GetTimeCodesPerSecond()), anim_path)
+    names, values, valid, times, tcps = read_animation_curves(
+        stage, anim_path, extra_parameters=extra_parameters, include=include, exclude=exclude,
+        valid_attribute=valid_attribute, where=where)
+    return ParameterSource(names, values, valid, times, tcps, anim_path)
 
 
 class ReadSourceParameters(Node):

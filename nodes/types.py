@@ -86,6 +86,86 @@ class Selection:
     random_state: int = 0
 
 
+#: Port types of the trained models: one per family, and "RetargetModel" for a model of either family read from a
+#: file (LoadModel: the family is only known once the file is read, so the mapping nodes check it then).
+SGPLVM_MODEL = "SGPLVMModel"
+GENERATIVE_MODEL = "GenerativeModel"
+ANY_MODEL = "RetargetModel"
+
+
+def model_input(family_type: str, doc: str = ""):
+    """The ``model`` input port of a mapping node of one family: its own type or a model read by LoadModel."""
+    from usdretarget.graph import Port
+
+    return Port("model", f"{family_type}|{ANY_MODEL}", required=True, doc=doc)
+
+
+def check_model(model, family: str, where: str):
+    """InputError unless ``model`` is a fitted estimator of ``family`` ("sgplvm" / "generative")."""
+    from usdretarget.errors import InputError
+
+    got = getattr(model, "family_", None) if hasattr(model, "model_") else None
+    if got != family:
+        nodes = "SourceMap/TargetMap/CompletePose" if got == "sgplvm" else "the Generative* nodes"
+        raise InputError(f"{where}.inputs:model: the model is of the {got!r} family, this node maps the {family!r} "
+                         f"family; map it with {nodes}")
+    return model
+
+
+def source_columns(model, source, where: str):
+    """(X (T, dx), observed (T, dx)) of the ``source`` (MarkerSet or ParameterSource) in the model's source column
+    order (matched by name; positional when the model has no names)."""
+    from usdretarget.errors import InputError
+    from usdretarget.usd.model_io import match_names
+
+    check_source(source, where)
+    X, O = source.flatten()
+    names = model.source_names_
+    if names is None:
+        if X.shape[1] != model.n_features_in_:
+            raise InputError(f"{where}: the model expects {model.n_features_in_} source columns, "
+                             f"{source.prim_path} has {X.shape[1]}")
+        return X, O
+    cols = match_names(names, source_column_names(source), what="source column", source=source.prim_path)
+    return X[:, cols], O[:, cols]
+
+
+def cleaned_markers(source, names, X_clean):
+    """The cleaned markers as a MarkerSet (all valid), or None when the source is not markers or the model's columns
+    are not whole markers (x, y, z).  X_clean (T, dx) scene units in the model's column order ``names``."""
+    from dataclasses import replace
+
+    if not source_units_are_meters(source):
+        return None
+    T = source.n_frames
+    if names is None:
+        return replace(source, points=X_clean.reshape(T, -1, 3), valid=np.ones_like(source.valid))
+    model_markers = tuple(dict.fromkeys(n.rsplit(".", 1)[0] for n in names))
+    if coordinate_names(model_markers) != tuple(names):
+        return None
+    sub = source.select(list(model_markers))
+    return replace(sub, points=X_clean.reshape(T, -1, 3), valid=np.ones_like(sub.valid))
+
+
+def known_pose(model, knownNames, knownValues, where: str):
+    """(values (dy,), known (dy,) bool) of the parameters an animator fixed (names matched to the model's)."""
+    from usdretarget.errors import InputError
+
+    names = tuple(model.target_names_ or ())
+    values_in = np.asarray(knownValues, dtype=np.float64).reshape(-1)
+    if len(knownNames) != values_in.size:
+        raise InputError(f"{where}: {len(knownNames)} knownNames but {values_in.size} knownValues")
+    unknown = [n for n in knownNames if n not in names]
+    if unknown:
+        raise InputError(f"{where}.inputs:knownNames: the model has no parameters {unknown}")
+    known = np.zeros(model.n_targets_, dtype=bool)
+    values = model.normalizer_y_.mean.copy()
+    for n, v in zip(knownNames, values_in):
+        known[names.index(n)] = True
+        values[names.index(n)] = v
+    return values, known
+
+
 def coordinate_names(markers) -> tuple[str, ...]:
     """``name.x``, ``name.y``, ``name.z`` per marker (the X[t, 3m + c] column order)."""
     return tuple(f"{n}.{c}" for n in markers for c in "xyz")

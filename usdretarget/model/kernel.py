@@ -13,11 +13,13 @@ import numpy as np
 __all__ = ["sq_dists", "rbf_from_sq_dists", "rbf_kernel"]
 
 
-def sq_dists(A: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
+def sq_dists(A: np.ndarray, B: np.ndarray | None = None, *, symmetrize: bool = True) -> np.ndarray:
     """Squared Euclidean distances (n, m) between the rows of A (n, dz) and B (m, dz); B=None means A.
 
-    Computed as |a|² + |b|² − 2 a·b and clipped at 0; with B=None the diagonal is exactly 0 and the result
-    exactly symmetric.
+    Computed as |a|² + |b|² − 2 a·b and clipped at 0; with B=None the diagonal is exactly 0 and, with
+    ``symmetrize`` (default), the result exactly symmetric.  Training uses ``symmetrize=False`` (it reads the
+    matrix as computed; the trained models of every earlier version were fitted that way, and the optimiser
+    amplifies a last-bit difference).
     """
     A = np.asarray(A, dtype=np.float64)
     same = B is None
@@ -31,7 +33,8 @@ def sq_dists(A: np.ndarray, B: np.ndarray | None = None) -> np.ndarray:
     np.maximum(R2, 0.0, out=R2)
     if same:
         np.fill_diagonal(R2, 0.0)
-        R2 = 0.5 * (R2 + R2.T)
+        if symmetrize:
+            R2 = 0.5 * (R2 + R2.T)
     return R2
 
 

@@ -452,11 +452,11 @@ def read_model_layer(path: str | os.PathLike, *, prim_path: str | None = None) -
 # ------------------------------------------------------------------------------------ retargeter glue
 def save_retargeter(path, retargeter, *, input_hash: str, meters_per_unit: float, **kwargs) -> Path:
     """``write_model_layer(path, retargeter.to_arrays(), ...)``; the names default to the column names the
-    Retargeter was fitted with (``normalizer_x_.names`` / ``normalizer_y_.names``, empty when unnamed)."""
+    Retargeter was fitted with (``source_names_`` / ``target_names_``, empty when unnamed)."""
     arrays = retargeter.to_arrays()
-    for arg, attr in (("source_names", "normalizer_x_"), ("target_names", "normalizer_y_")):
+    for arg, attr in (("source_names", "source_names_"), ("target_names", "target_names_")):
         if kwargs.get(arg) is None:
-            kwargs[arg] = getattr(getattr(retargeter, attr, None), "names", None)
+            kwargs[arg] = getattr(retargeter, attr, None)
     return write_model_layer(path, arrays, input_hash=input_hash, meters_per_unit=meters_per_unit, **kwargs)
 
 

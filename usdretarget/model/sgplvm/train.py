@@ -100,7 +100,7 @@ def _nll_core(Z: np.ndarray, theta: np.ndarray, data: GPData, want_grad: bool = 
     """(nll, dZ (N, dz), dlogθ (3,)) of one GP; see the module docstring for the formulas."""
     t1, t2, t3 = theta
     diag = np.diag_indices(Z.shape[0])
-    R2 = sq_dists(Z)
+    R2 = sq_dists(Z, symmetrize=False)
     Kf = rbf_from_sq_dists(R2, theta)  # the kernel of kernel.py, RBF part
     K = Kf.copy()
     K[diag] += 1.0 / t3
