@@ -276,8 +276,20 @@ def test_temporal_smoothing_objective_and_limits():
 
 
 def test_prior_type():
-    pr = fit_pose_prior(np.random.default_rng(0).normal(size=(20, 3)))
+    """The pose prior is the sample Gaussian shrunk towards I, its precision the weighted inverse covariance."""
+    Y = np.random.default_rng(0).normal(size=(20, 3)) @ np.diag([1.0, 0.5, 2.0])
+    pr = fit_pose_prior(Y, shrinkage=0.2, weight=0.5)
     assert isinstance(pr, PosePrior)
+    np.testing.assert_allclose(pr.mean, Y.mean(axis=0), atol=1e-14)
+    S = np.cov(Y.T, bias=True)
+    np.testing.assert_allclose(pr.cov, 0.8 * S + 0.2 * np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(pr.precision @ pr.cov, 0.5 * np.eye(3), atol=1e-10)
+    np.testing.assert_array_equal(pr.precision, pr.precision.T)
+    np.testing.assert_allclose(fit_pose_prior(Y, shrinkage=1.0).cov, np.eye(3), atol=1e-14)
+    with pytest.raises(ValueError, match="shrinkage"):
+        fit_pose_prior(Y, shrinkage=1.5)
+    with pytest.raises(ValueError, match="weight"):
+        fit_pose_prior(Y, weight=0.0)
 
 
 def test_to_arrays_roundtrip_through_npz(tmp_path):

@@ -113,14 +113,35 @@ def test_whole_api(fitted, data):
 
 
 def test_modes(fitted, data):
+    """online is causal, independent maps each frame alone, offline smooths the whole shot."""
     X = _shot(data)
-    for mode in ("online", "offline", "independent"):
-        fitted.set_params(mode=mode)
-        try:
-            Y = fitted.predict(X)
-        finally:
-            fitted.set_params(mode="online")
-        assert Y.shape == (X.shape[0], DY) and np.all(np.isfinite(Y))
+    pred = {}
+    try:
+        for mode in ("online", "offline", "independent"):
+            fitted.set_params(mode=mode)
+            pred[mode] = fitted.predict(X)
+            assert pred[mode].shape == (X.shape[0], DY) and np.all(np.isfinite(pred[mode]))
+        clean = data[0][20:60]
+        later = clean.copy()
+        later[25:] = clean[25:][::-1]  # change the future only
+        fitted.set_params(mode="online")
+        np.testing.assert_allclose(fitted.predict(later)[:25], fitted.predict(clean)[:25], rtol=0, atol=1e-9)
+        fitted.set_params(mode="independent")
+        rows = np.array([3, 30, 16, 22])  # observed frames, any order
+        tol = 1e-9 if fitted.family_ == "generative" else 1e-4  # the GPLVM: batched solver tolerance
+        np.testing.assert_allclose(fitted.predict(X[rows]), pred["independent"][rows], rtol=0, atol=tol)
+        fitted.set_params(mode="offline")
+        if fitted.family_ == "generative":  # σ_t: inf is no temporal term at all, a small one smooths hard
+            fitted.set_params(temporal_sigma=np.inf)
+            np.testing.assert_array_equal(fitted.predict(X), pred["online"])
+            fitted.set_params(temporal_sigma=0.3)
+            pred["offline"] = fitted.predict(X)
+    finally:
+        fitted.set_params(mode="online")
+        if fitted.family_ == "generative":
+            fitted.set_params(temporal_sigma=30.0)
+    rough = {m: np.sum(np.diff(pred[m], axis=0) ** 2) for m in pred}
+    assert rough["offline"] < 0.95 * rough["online"]
 
 
 def test_accuracy_on_clean_frames(fitted, data):
