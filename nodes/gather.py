@@ -74,37 +74,8 @@ def gather_training(stage, correspondence_paths, markers, character: CharacterSp
         idx = [i for i, lab in enumerate(mine) if lab.pose_animation_path == lib]
         Y_l[idx] = character.read(stage, lib, times=[mine[i].pose_time for i in idx]).values
 
-    x_rows, y_blocks = [], []
-    for src in unlabeled:
-        if src.kind == "markers" or src.source_path == markers.prim_path:
-            if src.source_path != markers.prim_path:
-                log.warning("%s: unlabelled source %s refers to %s, not %s: skipped", where, src.path,
-                            src.source_path, markers.prim_path)
-                continue
-            t = markers.times
-            inside = np.ones(t.size, dtype=bool)
-            if src.start_time is not None:
-                inside &= t >= src.start_time - 1e-6
-            if src.end_time is not None:
-                inside &= t <= src.end_time + 1e-6
-            complete = markers.valid.all(axis=1)
-            dropped = int((inside & ~complete).sum())
-            if dropped:
-                log.info("%s: %d frames of %s with occluded markers left out of the unlabelled data", where,
-                         dropped, src.path)
-            x_rows.append(_subsample(np.flatnonzero(inside & complete), src.sample_count))
-        else:
-            track = character.read(stage, src.source_path)
-            keep = np.ones(track.times.size, dtype=bool)
-            if src.start_time is not None:
-                keep &= track.times >= src.start_time - 1e-6
-            if src.end_time is not None:
-                keep &= track.times <= src.end_time + 1e-6
-            rows = _subsample(np.flatnonzero(keep), src.sample_count)
-            y_blocks.append(track.values[rows])
-    xr = np.concatenate(x_rows) if x_rows else np.zeros(0, dtype=int)
+    xr, Y_u = _unlabelled(stage, unlabeled, markers, character, where)
     X_u = X_all[xr] if xr.size else np.zeros((0, X_all.shape[1]))
-    Y_u = np.vstack(y_blocks) if y_blocks else np.zeros((0, len(character.names)))
     label_set = {int(r) for r in rows_l}
     lix = np.array([i for i, r in enumerate(xr) if int(r) in label_set], dtype=np.intp)
     return TrainingData(
@@ -114,3 +85,36 @@ def gather_training(stage, correspondence_paths, markers, character: CharacterSp
         label_paths=tuple(lab.path for lab in mine),
         info={"unlabeled_rows": xr},
     )
+
+
+def _range_rows(times: np.ndarray, src) -> np.ndarray:
+    """Boolean (T,): the times inside the unlabelled range ``src`` (start/end time codes, inclusive)."""
+    inside = np.ones(times.size, dtype=bool)
+    if src.start_time is not None:
+        inside &= times >= src.start_time - 1e-6
+    if src.end_time is not None:
+        inside &= times <= src.end_time + 1e-6
+    return inside
+
+
+def _unlabelled(stage, unlabeled, markers, character: CharacterSpec, where: str):
+    """(rows of the source that are unlabelled frames (k,), unlabelled character poses (n0, dy)) of the ranges."""
+    x_rows, y_blocks = [], []
+    for src in unlabeled:
+        if src.kind == "markers" or src.source_path == markers.prim_path:
+            if src.source_path != markers.prim_path:
+                log.warning("%s: unlabelled source %s refers to %s, not %s: skipped", where, src.path,
+                            src.source_path, markers.prim_path)
+                continue
+            inside = _range_rows(markers.times, src)
+            complete = markers.valid.all(axis=1)
+            dropped = int((inside & ~complete).sum())
+            if dropped:
+                log.info("%s: %d frames of %s with occluded markers left out of the unlabelled data", where,
+                         dropped, src.path)
+            x_rows.append(_subsample(np.flatnonzero(inside & complete), src.sample_count))
+        else:
+            track = character.read(stage, src.source_path)
+            y_blocks.append(track.values[_subsample(np.flatnonzero(_range_rows(track.times, src)), src.sample_count)])
+    xr = np.concatenate(x_rows) if x_rows else np.zeros(0, dtype=int)
+    return xr, (np.vstack(y_blocks) if y_blocks else np.zeros((0, len(character.names))))

@@ -20,12 +20,13 @@ import numpy as np
 
 from .validation import check_array, check_mask
 
-__all__ = ["MappedSource", "RetargetEstimator", "MODES", "jsonable", "names_of", "check_finite_positive"]
+__all__ = ["MappedSource", "RetargetEstimator", "MODES", "FORMAT_VERSION", "jsonable", "names_of",
+           "check_finite_positive"]
 
 #: The mapping modes of both families (see their source_map modules).
 MODES = ("online", "offline", "independent")
-#: Settings every family has (read when mapping, so they can be changed on a fitted model with set_params).
-SHARED_PARAMS = ("mode", "frame_rate", "config", "random_state")
+#: Saved-model format: 2 adds "family" ("sgplvm" | "generative"); 1 (no family: the shared GPLVM) still loads.
+FORMAT_VERSION = 2
 
 
 @dataclass
@@ -143,9 +144,9 @@ class RetargetEstimator:
         check_finite_positive(s["frame_rate"], "frame_rate")
 
     # ---- persistence -------------------------------------------------------------------------------------------
-    def _header(self, format_version: int) -> dict:
+    def _header(self) -> dict:
         return {
-            "format_version": format_version,
+            "format_version": FORMAT_VERSION,
             "class": "Retargeter",
             "family": self.FAMILY,
             "params_json": json.dumps(jsonable(self.get_params())),

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .estimator import FORMAT_VERSION
 from .generative.estimator import DEFAULT_TEMPORAL_SIGMA, GENERATIVE_PARAMS, GenerativeEstimator
 from .sgplvm.estimator import GPLVM_PARAMS, SGPLVMEstimator, child_seeds
 from .sgplvm.source_map import DEFAULT_SIGMA_T_N
@@ -28,7 +29,6 @@ from .sgplvm.source_map import DEFAULT_SIGMA_T_N
 __all__ = ["Retargeter", "FORMAT_VERSION", "PAPER_CONFIG", "DEFAULT_CONFIG", "CONFIGS", "DEFAULT_SIGMA_T_N",
            "DEFAULT_TEMPORAL_SIGMA", "GPLVM_PARAMS", "GENERATIVE_PARAMS", "FAMILIES", "child_seeds"]
 
-FORMAT_VERSION = 2  # 2 adds "family" ("sgplvm" | "generative"); 1 (no family: the shared GPLVM) still loads
 #: The configuration ``Retargeter()`` uses (config=None).  "generative" measured best on real data (issue 6:
 #: ~0.87 / 0.79 of the best baseline's RMS at 10 / 20 labels against ~1.0 / 0.94 for the shared GPLVM).
 DEFAULT_CONFIG = "generative"

@@ -27,7 +27,6 @@ __all__ = ["GenerativeEstimator", "DEFAULT_TEMPORAL_SIGMA", "GENERATIVE_PARAMS"]
 
 log = logging.getLogger("usdretarget.model.generative")
 
-FORMAT_VERSION = 2
 #: [C] mode="offline": σ_t in standardised target units per second.  Measured on the tuning take `facial`
 #: (l = 20, 3 draws, mean RMS; online 0.1111): σ_t = 3 → 0.1138, 10 → 0.1119, 30 → 0.1111, 100 → 0.1111.
 #: With these clean markers the smoothing is neutral at best and small σ_t over-smooths; 30 is the smallest neutral.
@@ -186,7 +185,7 @@ class GenerativeEstimator(RetargetEstimator):
     def to_arrays(self) -> dict:
         """The fitted state as a flat dict of numpy arrays / float / int / str (JSON and USD friendly)."""
         self._check_fitted()
-        d = self._header(FORMAT_VERSION)
+        d = self._header()
         d.update({
             "latent_dim": int(self.latent_dim_),
             "unlabeled_index_x": np.asarray(self.unlabeled_index_x_, dtype=np.int64),

@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from ..box_qp import solve_box_qp
+from ..estimator import MODES
 from .fit import LinearMap
 from .prior import PosePrior
 from .target_map import reconstruct_markers
@@ -40,7 +41,7 @@ __all__ = [
     "hidden_marker_weights",
 ]
 
-GENERATIVE_MODES = ("online", "offline", "independent")
+GENERATIVE_MODES = MODES  # the same three names as the shared GPLVM's, meaning the same for a user
 
 
 @dataclass

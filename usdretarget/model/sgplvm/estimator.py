@@ -29,7 +29,6 @@ __all__ = ["SGPLVMEstimator", "GPLVM_PARAMS", "fit_chain", "auto_select", "child
 
 log = logging.getLogger("usdretarget.model.sgplvm")
 
-FORMAT_VERSION = 2
 #: This family's own settings (the shared ones: mode, frame_rate, config, random_state).
 GPLVM_PARAMS = ("latent_dim", "n_neighbors", "sigma_c", "sigma_t", "per_column_x", "per_column_y", "n_unlabeled",
                 "max_iter", "theta3_max", "prior_weight")
@@ -298,7 +297,7 @@ class SGPLVMEstimator(RetargetEstimator):
         """The fitted state as a flat dict of numpy arrays / float / int / str (JSON and USD friendly)."""
         self._check_fitted()
         m = self.model_
-        d = self._header(FORMAT_VERSION)
+        d = self._header()
         d.update({
             "latent_dim": int(self.latent_dim_), "n_neighbors": int(self.n_neighbors_),
             "sigma_c": np.asarray(self.sigma_c_, dtype=np.float64), "sigma_t": np.asarray(self.sigma_t_, dtype=np.float64),

@@ -34,6 +34,7 @@ from scipy.linalg import lapack
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
+from ..estimator import MODES
 from ..validation import check_array, check_frames, check_mask
 from .gp import GPMap
 
@@ -42,7 +43,6 @@ __all__ = ["map_source", "source_frames", "resolve_noise", "SourceMapResult", "M
 
 log = logging.getLogger("usdretarget.model.source_map")
 
-MODES = ("online", "offline", "independent")
 DEFAULT_SIGMA_T_N = 3.0  # [C] temporal smoothness when sigma_t=None: normalised units per second
 GAP_FACTOR = 1.5  # an interval longer than GAP_FACTOR x the median interval is a gap [C]
 OFFLINE_FTOL = 1e-9  # relative energy change at which the offline L-BFGS stops

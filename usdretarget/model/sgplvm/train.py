@@ -335,24 +335,9 @@ def train(
         data_x, data_y = GPData.from_data(Xn_all), GPData.from_data(Yn_all)
     f = _Energy(data_x, data_y, x_rows, y_rows, N, dz, None if prior is None else prior.L, executor=pool,
                 prior_weight=weight)
-    lo = np.minimum(_LOG_THETA_MIN, np.log(theta3_max))
-    hi = np.minimum(_LOG_THETA_MAX, [np.inf, np.inf, np.log(theta3_max)])
-    theta_bounds = [(float(a), float(b) if np.isfinite(b) else None) for a, b in zip(lo, hi)]
-    bounds = [(None, None)] * (N * dz) + theta_bounds * 2
     p0 = np.concatenate([Z0.ravel(), np.log(tx0), np.log(ty0)])
-    history: list[float] = []
-
-    def _cb(intermediate_result):
-        history.append(float(intermediate_result.fun))
-        if callback is not None and callback(len(history), history[-1]) is True:
-            raise StopIteration
-
     with threadpool_limits(limits=1), (pool if pool is not None else nullcontext()):
-        E0 = f(p0)[0]
-        if not np.isfinite(E0):
-            raise ValueError("Z0 / theta_init give a non-finite training energy (kernel matrix not positive definite)")
-        res = minimize(f, p0, jac=True, method="L-BFGS-B", bounds=bounds, callback=_cb,
-                       options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol, "maxcor": 10})
+        E0, res, history = _minimise(f, p0, _bounds(N * dz, theta3_max), max_iter, ftol, gtol, callback)
         Z, tx, ty = f.unpack(res.x)
         E, _, _, _, (ex, ey, ep) = f.parts(Z, tx, ty)
     seconds = time.perf_counter() - t_start
@@ -376,6 +361,32 @@ def train(
         Z=Z.copy(), n_labeled=l, n_x=m, n_y=n, x_rows=x_rows, y_rows=y_rows, X=Xn_all, Y=Yn_all,
         theta_x=tx, theta_y=ty, energy=float(E), n_iter=int(res.nit), history=history, info=info,
     )
+
+
+def _bounds(n_latent_values: int, theta3_max: float) -> list:
+    """L-BFGS-B bounds of p = [Z.ravel(), log Φ_X, log Φ_Y]: Z free, log θ in its box with log θ3 ≤ log theta3_max."""
+    lo = np.minimum(_LOG_THETA_MIN, np.log(theta3_max))
+    hi = np.minimum(_LOG_THETA_MAX, [np.inf, np.inf, np.log(theta3_max)])
+    theta_bounds = [(float(a), float(b) if np.isfinite(b) else None) for a, b in zip(lo, hi)]
+    return [(None, None)] * n_latent_values + theta_bounds * 2
+
+
+def _minimise(f, p0, bounds, max_iter, ftol, gtol, callback):
+    """L-BFGS-B on the energy ``f`` from p0: (initial energy, scipy result, per-iteration energies).
+    ``callback(iteration, energy)`` returning True stops the optimiser."""
+    history: list[float] = []
+
+    def _cb(intermediate_result):
+        history.append(float(intermediate_result.fun))
+        if callback is not None and callback(len(history), history[-1]) is True:
+            raise StopIteration
+
+    E0 = f(p0)[0]
+    if not np.isfinite(E0):
+        raise ValueError("Z0 / theta_init give a non-finite training energy (kernel matrix not positive definite)")
+    res = minimize(f, p0, jac=True, method="L-BFGS-B", bounds=bounds, callback=_cb,
+                   options={"maxiter": max_iter, "ftol": ftol, "gtol": gtol, "maxcor": 10})
+    return E0, res, history
 
 
 def _theta0(theta, name, theta3_max):
