@@ -1,4 +1,4 @@
-"""Generative linear retargeting (usdretarget.model.generative) and its batched box QP (gen_qp): synthetic data."""
+"""Generative linear retargeting (usdretarget.model.generative) and its batched box QP (box_qp): synthetic data."""
 
 import numpy as np
 import pytest

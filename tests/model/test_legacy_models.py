@@ -40,3 +40,20 @@ def test_legacy_model_reproduces_its_predictions(family, kind, expected):
     r.set_params(mode="online")
     y = r.complete_pose(np.array([0.7, 0.0, 0.3, 0.0]), np.array([True, False, True, False]))
     np.testing.assert_allclose(y, expected[f"{family}.pose"], rtol=1e-8, atol=1e-9)
+
+
+@pytest.mark.parametrize("family", ["generative", "sgplvm"])
+def test_fitting_again_reproduces_the_legacy_predictions(family, expected):
+    """The fit chain is unchanged too: the same data and settings give the saved version's predictions."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("make_fixtures", DATA / "make_fixtures.py")
+    mk = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mk)
+    X_l, Y_l, X_u, Y_u, X_t = mk.synthetic()
+    r = Retargeter(**mk.CONFIGS[family]).fit(X_l, Y_l, X_u, Y_u)
+    for mode in ("online", "independent", "offline"):
+        r.set_params(mode=mode)
+        Y, std = r.predict(X_t, return_std=True)
+        np.testing.assert_allclose(Y, expected[f"{family}.{mode}.Y"], rtol=1e-9, atol=1e-10, err_msg=mode)
+        np.testing.assert_allclose(std, expected[f"{family}.{mode}.std"], rtol=1e-9, atol=1e-10, err_msg=mode)
