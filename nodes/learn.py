@@ -9,7 +9,6 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import numpy as np
 
 from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 
-import numpy as np
 
 from usdretarget.errors import InputError
 from usdretarget.graph import REL, Node, Port
