@@ -9,7 +9,6 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-
 from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port
 from usdretarget.model.sgplvm import MAX_ITER

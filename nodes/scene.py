@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import logging
 
-
 from usdretarget.errors import InputError
 from usdretarget.graph import REL, Node, Port
 from usdretarget_nodes.types import CharacterSpec, ParameterSource, TrainingData, coordinate_names
