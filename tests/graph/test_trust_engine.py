@@ -4,6 +4,7 @@ scene readers and before any compute; model layers are written only when the run
 placed in its output folder; the output-folder lock."""
 
 import logging
+import re
 import shutil
 from pathlib import Path
 
@@ -70,14 +71,17 @@ def test_model_of_an_older_node_version_is_retrained_with_a_message(shot, monkey
     from usdretarget.usd.model_store import NODE_VERSION_KEY
     from usdretarget.usd.output import open_layer
 
-    first = run_shot(shot)
+    graph = shot.parent / "graph.usda"
+    current = f'node:type = "TrainSGPLVM"\n        uniform int node:version = {learn.TrainSGPLVM.version}'
+    assert current in graph.read_text()
+    graph.write_text(graph.read_text().replace(current, current[:-len(str(learn.TrainSGPLVM.version))] + "1"))
+    first = run_shot(shot)  # a graph written for version 1 runs on the installed node
     model = shot.parent / "shot_model.usdc"
     assert first.result.status["/Graph/Train"] == "computed"
     assert open_layer(model).customLayerData[NODE_VERSION_KEY] == learn.TrainSGPLVM.version
     assert run_shot(shot).result.status["/Graph/Train"] == "loaded"
     # a newer installed TrainSGPLVM: the graph authoring node:version = 1 still runs, the stored model is retrained
     monkeypatch.setattr(learn.TrainSGPLVM, "version", learn.TrainSGPLVM.version + 1)
-    assert 'node:type = "TrainSGPLVM"\n        uniform int node:version = 1' in (shot.parent / "graph.usda").read_text()
     with caplog.at_level(logging.INFO, logger="usdretarget"):
         again = run_shot(shot)
     assert again.result.status["/Graph/Train"] == "computed"
@@ -105,8 +109,10 @@ def test_authored_version_newer_than_installed_is_refused(shot):
     from usdretarget.graph.runner import run_shot
 
     graph = shot.parent / "graph.usda"
-    graph.write_text(graph.read_text().replace('node:type = "TrainSGPLVM"\n        uniform int node:version = 1',
-                                               'node:type = "TrainSGPLVM"\n        uniform int node:version = 99'))
+    text, n = re.subn(r'(node:type = "TrainSGPLVM"\n        uniform int node:version = )\d+', r"\g<1>99",
+                      graph.read_text())
+    assert n == 1
+    graph.write_text(text)
     with pytest.raises(InputError, match="/Graph/Train: node:version 99 of TrainSGPLVM is newer"):
         run_shot(shot)
 
