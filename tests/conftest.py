@@ -1,4 +1,4 @@
-"""Shared fixtures: where the real face data is, and a clean temporary working folder."""
+"""Shared fixtures: where the real face data is, and a fresh copy of the sample shot."""
 
 from __future__ import annotations
 
@@ -6,8 +6,15 @@ import os
 from pathlib import Path
 
 import pytest
+from sample_shot import copy_sample_shot
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def shot(tmp_path) -> Path:
+    """A fresh copy of the sample shot in ``tmp_path/shot``; returns its ``shot.usda``."""
+    return copy_sample_shot(tmp_path / "shot")
 
 
 def facedata_dir() -> Path | None:

@@ -1,4 +1,4 @@
-"""Regenerate usdretarget/schemas/generatedSchema.usda and plugInfo.json from schema.usda.
+"""Regenerate schemas/generatedSchema.usda and plugInfo.json from schema.usda.
 
 Runs ``python -m pxr.Usd.usdGenSchema`` (needs jinja2) on the codeless schema into a fresh
 temporary folder, fills the ``@PLUG_INFO_*@`` placeholders for a resource-only plugin whose
@@ -16,7 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-SCHEMA_DIR = Path(__file__).resolve().parents[1] / "usdretarget" / "schemas"
+SCHEMA_DIR = Path(__file__).resolve().parents[1] / "schemas"
 GENERATED = ("generatedSchema.usda", "plugInfo.json")
 PLACEHOLDERS = {
     '"LibraryPath": "@PLUG_INFO_LIBRARY_PATH@"': '"LibraryPath": ""',

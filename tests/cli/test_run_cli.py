@@ -4,20 +4,11 @@ import json
 import shutil
 from pathlib import Path
 
-import pytest
 
 from usdretarget.cli import main
 
-SAMPLE = Path(__file__).resolve().parents[2] / "usdretarget" / "sample_stages" / "shot"
 
 
-@pytest.fixture
-def shot(tmp_path):
-    dest = tmp_path / "shot"
-    dest.mkdir()
-    for f in SAMPLE.glob("*.usda"):
-        shutil.copyfile(f, dest / f.name)
-    return dest / "shot.usda"
 
 
 def outputs(folder: Path) -> list[str]:

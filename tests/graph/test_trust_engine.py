@@ -5,7 +5,6 @@ placed in its output folder; the output-folder lock."""
 
 import logging
 import re
-import shutil
 from pathlib import Path
 
 import pytest
@@ -17,7 +16,6 @@ from usdretarget.graph.output_files import place_file
 import graph_nodetypes as nodetypes
 from graph_nodetypes import CALLS
 
-SAMPLE = Path(__file__).resolve().parents[2] / "usdretarget" / "sample_stages" / "shot"
 
 
 def _registry(*extra):
@@ -55,13 +53,6 @@ def test_key_hashes_installed_version(monkeypatch):
     assert k1 != k2
 
 
-@pytest.fixture
-def shot(tmp_path):
-    dest = tmp_path / "shot"
-    dest.mkdir()
-    for f in SAMPLE.glob("*.usda"):
-        shutil.copyfile(f, dest / f.name)
-    return dest / "shot.usda"
 
 
 def test_model_of_an_older_node_version_is_retrained_with_a_message(shot, monkeypatch, caplog):

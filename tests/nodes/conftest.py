@@ -2,19 +2,9 @@
 
 from __future__ import annotations
 
-import shutil
-from pathlib import Path
-
 import pytest
 
-SAMPLE = Path(__file__).resolve().parents[2] / "usdretarget" / "sample_stages" / "shot"
-
-
-def copy_shot(dest: Path) -> Path:
-    dest.mkdir(parents=True, exist_ok=True)
-    for f in SAMPLE.glob("*.usda"):
-        shutil.copyfile(f, dest / f.name)
-    return dest / "shot.usda"
+from sample_shot import copy_sample_shot as copy_shot
 
 
 @pytest.fixture(scope="session")

@@ -250,7 +250,7 @@ def marker_capture_layer(
     unknown = [n for n in rigid_names if n not in capture.names]
     if unknown:
         raise InputError(f"{capture.source}: rigid marker(s) {', '.join(unknown)} not in the file's markers")
-    rate = finite_number(capture.rate, f"{capture.source}: capture rate", positive=True)
+    finite_number(capture.rate, f"{capture.source}: capture rate", positive=True)  # refuse a NaN/inf/<= 0 rate
     frames = capture.frames.astype(np.float64)
     times = frames if start is None else finite_number(start, "--start") + (frames - frames[0])
     root_name = _prim_name(name or capture.source.name.split(".")[0])

@@ -234,7 +234,7 @@ def load_labeled(
     labs = [lab for lab in corr.labels if lab.source_kind == MARKERS]
     if not labs:
         raise InputError(f"{corr.source}: {corr.prim_path} holds no labels on marker sets")
-    points, valid, ptimes = [], [], []
+    points, valid = [], []
     names = tuple(marker_names) if marker_names is not None else None
     rigid: tuple[str, ...] = ()
     tcps = float(stage.GetTimeCodesPerSecond())

@@ -1,4 +1,5 @@
-"""Registration of the usdretarget codeless USD schemas (``usdretarget/schemas`` package data).
+"""Registration of the usdretarget codeless USD schemas (top-level ``schemas/`` in the source tree, installed as the
+``usdretarget.schemas`` package data).
 
 ``import usdretarget`` calls :func:`register_schemas` before any stage is opened. USD builds its schema
 registry once, on first use, so registering after a stage was opened (inside a DCC that imported and used
