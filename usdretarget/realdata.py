@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from usdretarget.errors import InputError
+from usdretarget.usd import shot_authoring as authoring
 
 if TYPE_CHECKING:
     from usdretarget.usd.rigs import BlendShapeRig
@@ -178,27 +179,15 @@ def make_draw(n_label: int, n_test: int, n_pose: int, *, draw: int = 0, max_labe
 
 # ------------------------------------------------------------------------------------------------ layers
 def _new_stage(path: Path, doc: str, meters_per_unit: float):
-    from pxr import Usd, UsdGeom
-
-    if path.exists():
-        path.unlink()
-    stage = Usd.Stage.CreateNew(str(path))
-    UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.y)
-    stage.SetTimeCodesPerSecond(FPS)
-    stage.SetFramesPerSecond(FPS)
-    stage.GetRootLayer().documentation = doc
-    return stage
+    """A new layer file at ``path`` with the shot's metadata (Y up, FPS time codes and frames per second)."""
+    return authoring.create_layer(path, documentation=doc, meters_per_unit=meters_per_unit,
+                                  time_codes_per_second=FPS)
 
 
 def _write_anim(stage, path: str, names, times, values) -> None:
-    from pxr import UsdSkel, Vt
-
-    anim = UsdSkel.Animation.Define(stage, path)
-    anim.CreateBlendShapesAttr(list(names))
-    attr = anim.CreateBlendShapeWeightsAttr()
-    for t, row in zip(times, np.asarray(values, dtype=np.float32)):
-        attr.Set(Vt.FloatArray.FromNumpy(row), float(t))
+    """A SkelAnimation at ``path``: blend shapes ``names`` (B,), weights ``values`` (T, B) at time codes ``times``."""
+    authoring.define_skel_animation(stage, path, names)
+    authoring.write_animation_samples(stage, path, times, values)
 
 
 @dataclass
@@ -312,65 +301,52 @@ def _write_actor(out: Path, cap: _Capture, test_take: str) -> None:
     actor = _new_stage(out / "actor.usdc", f"Virtual markers on the ICT face: labelled frames of {LABEL_TAKE} at "
                        f"{LABEL_START:g}.., unlabelled frames of {test_take} at {UNLABELED_START:g}.., the "
                        f"performance ({test_take}) at {PERFORMANCE_START:g}..", 0.01)
-    actor.SetDefaultPrim(actor.DefinePrim("/Actor", "Xform"))
-    actor.SetStartTimeCode(float(cap.times[0]))
-    actor.SetEndTimeCode(float(cap.times[-1]))
+    authoring.define_prim(actor, "/Actor", "Xform", default_prim=True)
+    authoring.set_time_range(actor, cap.times[0], cap.times[-1])
     ms = MarkerSet(names=tuple(cap.marker_names), points=cap.points, valid=cap.valid, times=cap.times,
                    time_codes_per_second=FPS, prim_path=MARKERS_PATH, rigid_names=cap.rigid_names, capture_rate=FPS,
                    source=f"virtual markers, facedata {test_take}")
     write_markers(actor.GetRootLayer(), MARKERS_PATH, ms, meters_per_unit=0.01)
-    actor.GetRootLayer().Save()
+    authoring.save_layer(actor)
 
 
 def _write_character(out: Path, root: Path, d: _Inputs) -> str:
     """character.usdc: the MakeHuman head by reference, the pose library (label poses at 1..) and the existing
     animation (pose-take poses at 1..). Returns the character's SkelAnimation path."""
-    from pxr import Sdf
-
     char = _new_stage(out / "character.usdc", "The MakeHuman head (referenced from facedata), its pose library "
                       f"(label poses of {LABEL_TAKE}) and existing animation ({POSE_TAKE} poses).", 0.1)
-    prim = char.DefinePrim(CHARACTER_PATH, "SkelRoot")
-    char.SetDefaultPrim(prim)
-    rig_file = os.path.relpath(root / MH_RIG, out)
-    prim.GetReferences().AddReference(Sdf.Reference(rig_file, Sdf.Path("/MakeHumanHead")))
-    char.DefinePrim("/Library", "Scope")
+    authoring.define_prim(char, CHARACTER_PATH, "SkelRoot", default_prim=True)
+    authoring.add_reference(char, CHARACTER_PATH, os.path.relpath(root / MH_RIG, out), "/MakeHumanHead")
+    authoring.define_prim(char, "/Library", "Scope")
     _write_anim(char, POSES_PATH, d.names, 1.0 + np.arange(d.label_rows.size), d.lab.curves[d.label_rows])
     _write_anim(char, PREVIOUS_PATH, d.names, 1.0 + np.arange(d.unl_tgt.size), d.pose.curves[d.unl_tgt])
-    char.GetRootLayer().Save()
+    authoring.save_layer(char)
     return f"{CHARACTER_PATH}/Skel/Anim"
 
 
 def _write_correspondences(out: Path, d: _Inputs) -> None:
     """correspondences.usda: one RetargetLabel per labelled pair and the two unlabelled sources of the draw."""
-    from pxr import Sdf
-
     label_rows = d.label_rows
     corr = _new_stage(out / "correspondences.usda", f"{label_rows.size} labelled pairs ({LABEL_TAKE} frames <-> "
                       "pose-library poses) and the unlabelled sources of the draw.", 0.1)
-    corr.SetDefaultPrim(corr.DefinePrim("/Correspondences", "Scope"))
+    authoring.define_prim(corr, "/Correspondences", "Scope", default_prim=True)
     for i in range(label_rows.size):
-        p = corr.DefinePrim(f"/Correspondences/Label_{i + 1:02d}", "RetargetLabel")
-        p.CreateRelationship("source").SetTargets([Sdf.Path(MARKERS_PATH)])
-        p.CreateAttribute("sourceTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(LABEL_START + i))
-        p.CreateRelationship("poseAnimation").SetTargets([Sdf.Path(POSES_PATH)])
-        p.CreateAttribute("poseTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(1.0 + i))
-        p.SetCustomDataByKey("facedata:row", int(label_rows[i]))
+        authoring.define_label(corr, f"/Correspondences/Label_{i + 1:02d}", source=MARKERS_PATH,
+                               source_time=LABEL_START + i, pose_animation=POSES_PATH, pose_time=1.0 + i,
+                               custom_data={"facedata:row": int(label_rows[i])})
     for name, src, start, count in (("Performance", MARKERS_PATH, UNLABELED_START, d.unl_src.size),
                                     ("PreviousShot", PREVIOUS_PATH, 1.0, d.unl_tgt.size)):
-        p = corr.DefinePrim(f"/Correspondences/{name}", "RetargetUnlabeledSource")
-        p.CreateRelationship("source").SetTargets([Sdf.Path(src)])
-        p.CreateAttribute("startTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(start))
-        p.CreateAttribute("endTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(start + count - 1))
-        p.CreateAttribute("sampleCount", Sdf.ValueTypeNames.Int).Set(0)
-    corr.GetRootLayer().Save()
+        authoring.define_unlabeled_source(corr, f"/Correspondences/{name}", source=src, start_time=start,
+                                          end_time=start + count - 1)
+    authoring.save_layer(corr)
 
 
 def _write_graph(out: Path, anim_path: str, settings: dict, *, stabilize: bool) -> None:
     """graph.usda: the standard retarget graph (see :func:`_author_graph`) with the model ``settings``."""
     graph = _new_stage(out / "graph.usda", "Retarget graph of the real-data shot.", 0.1)
     _author_graph(graph, anim_path=anim_path, stabilize=stabilize, **settings)
-    graph.SetDefaultPrim(graph.GetPrimAtPath(GRAPH_PATH))
-    graph.GetRootLayer().Save()
+    authoring.set_default_prim(graph, GRAPH_PATH)
+    authoring.save_layer(graph)
 
 
 def _write_shot(out: Path, times: np.ndarray, test_take: str, facedata_info: dict) -> None:
@@ -378,12 +354,10 @@ def _write_shot(out: Path, times: np.ndarray, test_take: str, facedata_info: dic
     build settings in its customLayerData ``facedata``."""
     shot = _new_stage(out / "shot.usda", f"Real-data shot: {test_take} virtual markers on the ICT face retargeted "
                       "onto the MakeHuman head. Run `usdretarget run shot.usda`.", 0.1)
-    shot.SetStartTimeCode(float(times[0]))
-    shot.SetEndTimeCode(float(times[-1]))
-    shot.GetRootLayer().defaultPrim = CHARACTER_PATH.strip("/")
-    shot.GetRootLayer().subLayerPaths = ["./graph.usda", "./correspondences.usda", "./actor.usdc", "./character.usdc"]
-    shot.GetRootLayer().customLayerData = {"facedata": facedata_info}
-    shot.GetRootLayer().Save()
+    authoring.set_time_range(shot, times[0], times[-1])
+    authoring.compose_root_layer(shot, ["./graph.usda", "./correspondences.usda", "./actor.usdc", "./character.usdc"],
+                                 default_prim=CHARACTER_PATH, custom_layer_data={"facedata": facedata_info})
+    authoring.save_layer(shot)
 
 
 def build_real_shot(
@@ -484,19 +458,18 @@ def _author_graph(stage, *, anim_path, random_state, latent_dim, n_neighbors, n_
     if stabilize:
         return
     author_node(stage, p + "Correspondences", N.ReadCorrespondences, connect={"markers": "ReadMarkers.markers"})
-    source_map = author_node(stage, p + "SourceMap", N.SourceMap, connect={"markers": "ReadMarkers.markers"})
-    source_map.RemoveProperty("inputs:transforms")
-    stage.RemovePrim(p + "Stabilize")
+    author_node(stage, p + "SourceMap", N.SourceMap, connect={"markers": "ReadMarkers.markers"})
+    authoring.remove_property(stage, p + "SourceMap", "inputs:transforms")
+    authoring.remove_prim(stage, p + "Stabilize")
 
 
 def read_retargeted(shot: RealShot, output: str | Path | None = None) -> np.ndarray:
     """(N, 52) weights the run wrote on the character at the performance frames (target order)."""
-    from pxr import Usd
-
+    from usdretarget.usd.output import open_stage
     from usdretarget.usd.rigs import read_parameters
 
     path = Path(output) if output else shot.folder / "shot_retargeted.usda"
-    stage = Usd.Stage.Open(str(path))
+    stage = open_stage(path, what="retargeted shot")
     track = read_parameters(stage, shot.character_anim, times=shot.performance_times)
     return track.select(shot.target_names).values
 
