@@ -21,9 +21,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from usdretarget.sample_stages import face
+from usdretarget.usd import shot_authoring as authoring
 
 N_FRAMES = 200
 FPS = 24.0
@@ -48,16 +48,9 @@ def default_dir() -> Path:
     return Path(__file__).resolve().parent / SHOT_NAME
 
 
-def _new_layer(path: Path, doc: str) -> Usd.Stage:
-    if path.exists():
-        path.unlink()
-    stage = Usd.Stage.CreateNew(str(path))
-    stage.SetMetadata("metersPerUnit", 0.01)
-    stage.SetMetadata("upAxis", "Y")
-    stage.SetTimeCodesPerSecond(FPS)
-    stage.SetFramesPerSecond(FPS)
-    stage.GetRootLayer().documentation = doc
-    return stage
+def _new_layer(path: Path, doc: str):
+    """A new layer of the shot: centimetres, Y up, FPS time codes and frames per second."""
+    return authoring.create_layer(path, documentation=doc, meters_per_unit=0.01, time_codes_per_second=FPS)
 
 
 def _round(a: np.ndarray, decimals: int) -> np.ndarray:
@@ -97,28 +90,13 @@ def previous_weights() -> np.ndarray:
 
 def write_actor(folder: Path, take: dict) -> None:
     stage = _new_layer(folder / "actor.usda", "Actor facial capture: 26 markers, 200 frames at 24 fps, cm.")
-    stage.DefinePrim("/Actor", "Xform")
-    points = UsdGeom.Points.Define(stage, MARKERS_PATH)
-    prim = points.GetPrim()
-    prim.AddAppliedSchema("MocapMarkersAPI")
-    prim.CreateAttribute("mocap:markerNames", Sdf.ValueTypeNames.TokenArray, variability=Sdf.VariabilityUniform).Set(
-        Vt.TokenArray(list(face.MARKER_NAMES)))
-    prim.CreateAttribute("mocap:captureRate", Sdf.ValueTypeNames.Double, variability=Sdf.VariabilityUniform).Set(FPS)
-    prim.CreateAttribute("mocap:rigidMarkers", Sdf.ValueTypeNames.TokenArray, variability=Sdf.VariabilityUniform).Set(
-        Vt.TokenArray(list(face.RIGID_MARKERS)))
-    points.CreateWidthsAttr(Vt.FloatArray([0.4])).SetMetadata("interpolation", "constant")
-    pts_attr = points.CreatePointsAttr()
-    valid_pv = UsdGeom.PrimvarsAPI(prim).CreatePrimvar("mocap:valid", Sdf.ValueTypeNames.BoolArray, UsdGeom.Tokens.vertex)
-    valid_attr = valid_pv.GetAttr()
-    with Sdf.ChangeBlock():
-        for t in range(N_FRAMES):
-            tc = Usd.TimeCode(START + t)
-            pts_attr.Set(Vt.Vec3fArray.FromNumpy(take["markers"][t].astype(np.float32)), tc)
-            valid_attr.Set(Vt.BoolArray(take["valid"][t].tolist()), tc)
-    stage.SetStartTimeCode(START)
-    stage.SetEndTimeCode(START + N_FRAMES - 1)
-    stage.SetDefaultPrim(stage.GetPrimAtPath("/Actor"))
-    stage.GetRootLayer().Save()
+    authoring.define_prim(stage, "/Actor", "Xform")
+    authoring.define_marker_points(stage, MARKERS_PATH, names=face.MARKER_NAMES, points=take["markers"],
+                                   valid=take["valid"], times=START + np.arange(N_FRAMES), capture_rate=FPS,
+                                   rigid_names=face.RIGID_MARKERS, width=0.4)
+    authoring.set_time_range(stage, START, START + N_FRAMES - 1)
+    authoring.set_default_prim(stage, "/Actor")
+    authoring.save_layer(stage)
 
 
 def _face_mesh() -> tuple[np.ndarray, list[int], list[int], np.ndarray]:
@@ -167,66 +145,37 @@ def _shape_offsets(uv: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _param_values(stage, prim_path: str, frames: np.ndarray, params: np.ndarray) -> None:
-    """Author blendShapeWeights and jawRotate samples (params (T, 13)) at time codes ``frames``."""
-    anim = UsdSkel.Animation.Get(stage, prim_path)
-    weights = anim.GetBlendShapeWeightsAttr()
-    jaw = anim.GetPrim().GetAttribute(face.JAW_PARAMETER)
-    for tc, row in zip(frames, _round(params, 4)):
-        weights.Set(Vt.FloatArray(row[:-1].astype(np.float32).tolist()), Usd.TimeCode(float(tc)))
-        jaw.Set(float(row[-1]), Usd.TimeCode(float(tc)))
+    """Author blendShapeWeights and jawRotate samples (params (T, 13), rounded to 4 decimals) at time codes
+    ``frames``."""
+    values = _round(params, 4)
+    authoring.write_animation_samples(stage, prim_path, frames, values[:, :-1],
+                                      controls={face.JAW_PARAMETER: values[:, -1]})
 
 
-def _define_anim(stage, path: str, doc: str) -> UsdSkel.Animation:
-    anim = UsdSkel.Animation.Define(stage, path)
-    anim.CreateJointsAttr(Vt.TokenArray(["head"]))
-    anim.CreateTranslationsAttr(Vt.Vec3fArray([Gf.Vec3f(0, 0, 0)]))
-    anim.CreateRotationsAttr(Vt.QuatfArray([Gf.Quatf(1, 0, 0, 0)]))
-    anim.CreateScalesAttr(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1)]))
-    anim.CreateBlendShapesAttr(Vt.TokenArray(list(face.CHARACTER_SHAPES)))
-    anim.CreateBlendShapeWeightsAttr(Vt.FloatArray([0.0] * len(face.CHARACTER_SHAPES)))
-    jaw = anim.GetPrim().CreateAttribute(face.JAW_PARAMETER, Sdf.ValueTypeNames.Float)
-    jaw.Set(0.0)
-    jaw.SetCustomDataByKey("units", "degrees")
-    jaw.SetDocumentation(f"Jaw opening rotation in degrees (0 = closed, about {face.JAW_RANGE_DEG:g} = wide open).")
-    anim.GetPrim().SetDocumentation(doc)
-    return anim
+def _define_anim(stage, path: str, doc: str) -> None:
+    """A SkelAnimation of the character: the head joint at rest, its 12 blend shapes (default 0) and the
+    jawRotate control (degrees, default 0)."""
+    authoring.define_skel_animation(stage, path, face.CHARACTER_SHAPES, joints=("head",),
+                                    default_weights=[0.0] * len(face.CHARACTER_SHAPES), documentation=doc)
+    authoring.add_float_control(
+        stage, path, face.JAW_PARAMETER, default=0.0, units="degrees",
+        documentation=f"Jaw opening rotation in degrees (0 = closed, about {face.JAW_RANGE_DEG:g} = wide open).")
 
 
 def write_character(folder: Path) -> None:
     stage = _new_layer(folder / "character.usda",
                        "Character 'Mira': 12 blend shapes and a jawRotate control (degrees); pose library and "
                        "the previous shot's animation under /Library.")
-    root = UsdSkel.Root.Define(stage, "/Character")
-    UsdGeom.XformCommonAPI(root.GetPrim()).SetTranslate(Gf.Vec3d(*CHARACTER_OFFSET))
-    skel = UsdSkel.Skeleton.Define(stage, "/Character/Skel")
-    skel.CreateJointsAttr(Vt.TokenArray(["head"]))
-    skel.CreateBindTransformsAttr(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
-    skel.CreateRestTransformsAttr(Vt.Matrix4dArray([Gf.Matrix4d(1)]))
+    authoring.define_skel_root(stage, "/Character", translate=CHARACTER_OFFSET)
+    authoring.define_skeleton(stage, "/Character/Skel", ("head",), animation_source=CHARACTER_ANIM)
     _define_anim(stage, CHARACTER_ANIM, "The character's animation: the retarget output is written here.")
-    UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([Sdf.Path(CHARACTER_ANIM)])
 
     pts, counts, indices, uv = _face_mesh()
-    mesh = UsdGeom.Mesh.Define(stage, "/Character/Face")
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts.astype(np.float32)))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray(counts))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray(indices))
-    mesh.CreateSubdivisionSchemeAttr("none")
-    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
-    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
-    binding.CreateJointIndicesPrimvar(True, 1).Set(Vt.IntArray([0]))
-    binding.CreateJointWeightsPrimvar(True, 1).Set(Vt.FloatArray([1.0]))
-    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1))
-    targets = []
-    for name in face.CHARACTER_SHAPES:
-        shape = UsdSkel.BlendShape.Define(stage, f"/Character/Face/{name}")
-        idx, off = _shape_offsets(uv, name)
-        shape.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(off.astype(np.float32)))
-        shape.CreatePointIndicesAttr(Vt.IntArray(idx.tolist()))
-        targets.append(shape.GetPath())
-    binding.CreateBlendShapesAttr(Vt.TokenArray(list(face.CHARACTER_SHAPES)))
-    binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+    authoring.define_blend_shape_mesh(
+        stage, "/Character/Face", skeleton="/Character/Skel", points=pts, face_vertex_counts=counts,
+        face_vertex_indices=indices, blend_shapes={name: _shape_offsets(uv, name) for name in face.CHARACTER_SHAPES})
 
-    stage.DefinePrim("/Library", "Scope")
+    authoring.define_prim(stage, "/Library", "Scope")
     _define_anim(stage, "/Library/Poses", "Pose library: the animator's poses for the labelled frames (pose i at time i).")
     take_weights = face.scripted_weights(N_FRAMES)
     poses = face.character_response(take_weights[list(LABEL_FRAMES)])
@@ -234,30 +183,22 @@ def write_character(folder: Path) -> None:
     _define_anim(stage, "/Library/PreviousShot", "Existing animation of the character (its previous shot).")
     _param_values(stage, "/Library/PreviousShot", np.arange(START, START + PREVIOUS_FRAMES),
                   face.character_response(previous_weights()))
-    stage.SetDefaultPrim(root.GetPrim())
-    stage.GetRootLayer().Save()
+    authoring.set_default_prim(stage, "/Character")
+    authoring.save_layer(stage)
 
 
 def write_correspondences(folder: Path) -> None:
     stage = _new_layer(folder / "correspondences.usda",
                        "Labelled pairs (mocap frame <-> pose-library pose) and unlabelled training ranges.")
-    stage.DefinePrim("/Correspondences", "Scope")
+    authoring.define_prim(stage, "/Correspondences", "Scope")
     for i, frame in enumerate(LABEL_FRAMES):
-        prim = stage.DefinePrim(f"/Correspondences/Label_{i + 1:02d}", "RetargetLabel")
-        prim.CreateRelationship("source").SetTargets([Sdf.Path(MARKERS_PATH)])
-        prim.CreateAttribute("sourceTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(START + frame))
-        prim.CreateRelationship("poseAnimation").SetTargets([Sdf.Path("/Library/Poses")])
-        prim.CreateAttribute("poseTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(i + 1))
-    perf = stage.DefinePrim("/Correspondences/Performance", "RetargetUnlabeledSource")
-    perf.CreateRelationship("source").SetTargets([Sdf.Path(MARKERS_PATH)])
-    perf.CreateAttribute("startTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(START))
-    perf.CreateAttribute("endTime", Sdf.ValueTypeNames.TimeCode).Set(Sdf.TimeCode(START + N_FRAMES - 1))
-    perf.CreateAttribute("sampleCount", Sdf.ValueTypeNames.Int).Set(0)
-    prev = stage.DefinePrim("/Correspondences/PreviousShot", "RetargetUnlabeledSource")
-    prev.CreateRelationship("source").SetTargets([Sdf.Path("/Library/PreviousShot")])
-    prev.CreateAttribute("sampleCount", Sdf.ValueTypeNames.Int).Set(0)
-    stage.SetDefaultPrim(stage.GetPrimAtPath("/Correspondences"))
-    stage.GetRootLayer().Save()
+        authoring.define_label(stage, f"/Correspondences/Label_{i + 1:02d}", source=MARKERS_PATH,
+                               source_time=START + frame, pose_animation="/Library/Poses", pose_time=i + 1)
+    authoring.define_unlabeled_source(stage, "/Correspondences/Performance", source=MARKERS_PATH, start_time=START,
+                                      end_time=START + N_FRAMES - 1)
+    authoring.define_unlabeled_source(stage, "/Correspondences/PreviousShot", source="/Library/PreviousShot")
+    authoring.set_default_prim(stage, "/Correspondences")
+    authoring.save_layer(stage)
 
 
 def write_graph(folder: Path) -> None:
@@ -268,8 +209,8 @@ def write_graph(folder: Path) -> None:
         stage, GRAPH_PATH, markers=MARKERS_PATH, correspondences="/Correspondences", character=CHARACTER_ANIM,
         extra_parameters=(face.JAW_PARAMETER,), model_path=f"./{MODEL_FILE}",
     )
-    stage.SetDefaultPrim(stage.GetPrimAtPath(GRAPH_PATH))
-    stage.GetRootLayer().Save()
+    authoring.set_default_prim(stage, GRAPH_PATH)
+    authoring.save_layer(stage)
 
 
 def write_generative_graph(folder: Path) -> None:
@@ -286,19 +227,18 @@ def write_generative_graph(folder: Path) -> None:
         stage, GENERATIVE_GRAPH_PATH, markers=MARKERS_PATH, correspondences="/Correspondences",
         character=CHARACTER_ANIM, extra_parameters=(face.JAW_PARAMETER,), model_path=f"./{GENERATIVE_MODEL_FILE}",
     )
-    stage.SetDefaultPrim(stage.GetPrimAtPath(GENERATIVE_GRAPH_PATH))
-    stage.GetRootLayer().Save()
+    authoring.set_default_prim(stage, GENERATIVE_GRAPH_PATH)
+    authoring.save_layer(stage)
 
 
 def write_shot(folder: Path) -> Path:
     stage = _new_layer(folder / f"{SHOT_NAME}.usda",
                        "Sample shot: retarget the actor's facial capture onto the character 'Mira'. "
                        "Run `usdretarget run shot.usda`; results go to shot_retargeted.usda.")
-    stage.SetStartTimeCode(START)
-    stage.SetEndTimeCode(START + N_FRAMES - 1)
-    stage.GetRootLayer().subLayerPaths = ["./graph.usda", "./correspondences.usda", "./actor.usda", "./character.usda"]
-    stage.GetRootLayer().defaultPrim = "Character"  # the deliverable: the animated character
-    stage.GetRootLayer().Save()
+    authoring.set_time_range(stage, START, START + N_FRAMES - 1)
+    authoring.compose_root_layer(stage, ["./graph.usda", "./correspondences.usda", "./actor.usda", "./character.usda"],
+                                 default_prim="Character")  # the deliverable: the animated character
+    authoring.save_layer(stage)
     return folder / f"{SHOT_NAME}.usda"
 
 
