@@ -9,6 +9,10 @@ __version__ = "0.1.0"
 __all__ = ["Retargeter", "__version__"]
 
 
+from usdretarget._source_tree import map_top_level_packages as _map_top_level_packages  # noqa: E402
+
+_map_top_level_packages(__name__, __file__)  # schemas/, sample_stages/ when imported from a bare checkout
+
 from usdretarget.usd.schemas import register_schemas as _register_schemas  # noqa: E402
 
 _register_schemas()
