@@ -36,7 +36,9 @@ from pathlib import Path
 from pxr import Sdf, Tf, Usd, Vt
 
 from usdretarget.errors import InputError
+from usdretarget.usd.layer_stack import STACK_METADATA, stack_metadata
 from usdretarget.usd.safe_files import (
+    GENERATED_KEY,
     check_replaceable,
     layer_file_state,
     pid_alive,
@@ -64,8 +66,6 @@ __all__ = [
 
 _log = logging.getLogger("usdretarget.usd.output")
 
-#: customLayerData key stamped (True) on every layer a usdretarget run generates.
-GENERATED_KEY = "usdretarget:generated"
 #: Prefix of every provenance key in customLayerData.
 PROVENANCE_PREFIX = "usdretarget:"
 #: Provenance keys that change from run to run (ignored by ``usdretarget diff`` by default).
@@ -77,15 +77,7 @@ VOLATILE_PROVENANCE_KEYS = (
     "usdretarget:inputs",
 )
 #: Root-layer metadata copied from the shot onto both output layers (only where the shot authors it).
-COPIED_METADATA = (
-    "timeCodesPerSecond",
-    "framesPerSecond",
-    "startTimeCode",
-    "endTimeCode",
-    "metersPerUnit",
-    "upAxis",
-    "defaultPrim",
-)
+COPIED_METADATA = STACK_METADATA
 
 GENERATED_SUFFIX = "_retarget.usdc"
 ROOT_SUFFIX = "_retargeted.usda"
@@ -359,7 +351,6 @@ def copy_stage_metadata(source: Sdf.Layer, dest: Sdf.Layer, *, include_default_p
     back to its ``framesPerSecond``, then 24): that is the rate the stage composes at, so ``dest`` is never
     time-scaled against the source. ``anchor``: the file ``source`` was read from when it is an anonymous copy.
     """
-    from usdretarget.usd.layer_stack import stack_metadata
 
     found = stack_metadata(source, anchor)
     copied: dict = {}

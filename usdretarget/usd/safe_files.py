@@ -32,6 +32,7 @@ from pxr import Sdf, Tf
 from usdretarget.errors import InputError
 
 __all__ = [
+    "GENERATED_KEY",
     "LayerFileState",
     "check_replaceable",
     "is_read_only",
@@ -43,6 +44,9 @@ __all__ = [
 ]
 
 _log = logging.getLogger("usdretarget.usd.safe_files")
+
+#: customLayerData key stamped (True) on every layer a usdretarget run generates.
+GENERATED_KEY = "usdretarget:generated"
 
 _TEMP_RE = re.compile(r"^\.(?P<name>.+)\.tmp-(?P<pid>\d+)-[0-9a-f]{8}(?P<suffix>\.[A-Za-z0-9]+)$")
 
