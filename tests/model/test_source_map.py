@@ -7,7 +7,7 @@ from usdretarget.model.sgplvm import SharedGPLVM, latent_rows
 from usdretarget.model.sgplvm.source_map import (
     _curvature,
     _OfflineProblem,
-    _solve_frames,
+    solve_frames,
     _temporal_precision,
     _terms_one,
     frame_links,
@@ -98,7 +98,7 @@ def test_newton_matrix_is_the_exact_hessian_near_a_minimum(kind):
         Q[Q > 0] = np.inf
     use_var = kind != "mean-only"
     a = 0.5 * gp.d if use_var else 0.0
-    z, _, _ = _solve_frames(gp, z_true + 0.05, C, Q, a, use_var=use_var)
+    z, _, _ = solve_frames(gp, z_true + 0.05, C, Q, a, use_var=use_var)
     _, _, H = frame_objective(gp, z, C, Q, a, want=2, use_var=use_var)
     eps = 1e-5
     fd = np.zeros((2, 2))

@@ -18,7 +18,7 @@ from threadpoolctl import threadpool_limits
 
 from ..validation import check_array, check_mask
 from .gp import GPMap
-from .source_map import _rest_latent, _solve_frames, frame_objective
+from .source_map import rest_latent, solve_frames, frame_objective
 
 __all__ = ["complete_pose", "PoseCompletion", "posing_objective"]
 
@@ -73,14 +73,14 @@ def complete_pose(model, values_n, known, *, logvar_weight: float = 1.0, n_start
     a = float(logvar_weight) * 0.5 * gp.d
     with threadpool_limits(1):
         if not known.any():
-            z = _rest_latent(gp, a)
+            z = rest_latent(gp, a)
         else:
             dist = ((gp.D[:, known] - v[known]) ** 2).sum(axis=1)
             starts = gp.Z[np.argsort(dist, kind="stable")[: max(1, int(n_starts))]]
             k = starts.shape[0]
             Q = np.repeat(np.where(known, np.inf, 0.0)[None], k, 0)
             C = np.repeat(v[None], k, 0)
-            Zs, Fs, _ = _solve_frames(gp, starts, C, Q, a)
+            Zs, Fs, _ = solve_frames(gp, starts, C, Q, a)
             z = Zs[int(np.argmin(Fs))]
         mu, s, _, _ = gp.mean_var(z[None])
         F = frame_objective(gp, z[None], v[None], np.where(known, np.inf, 0.0)[None], a, want=0)

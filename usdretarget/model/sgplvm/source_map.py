@@ -306,7 +306,7 @@ def _curvature(gp: GPMap, Z, Ks, om, B2, second_order=True, gs=None):
     return H
 
 
-def _solve_frames(gp, Z0, C, Q, a, *, use_var=True, max_iter=30, tol=1e-5, ftol=1e-10, second_order=True):
+def solve_frames(gp, Z0, C, Q, a, *, use_var=True, max_iter=30, tol=1e-5, ftol=1e-10, second_order=True):
     """Minimise :func:`frame_objective` for every frame (independent problems), batched damped Newton steps
     (Gauss-Newton + the mean's exact second-order term + Fisher term of the variance, made positive definite)
     with a backtracking line search.  A frame stops when its step moves < ``tol`` latent units or its Newton
@@ -408,7 +408,7 @@ def _terms_one(gp: GPMap, z, c, vq, a, uniform: bool, want: int):
 
 
 def _solve_one(gp, z0, c, q, a, *, max_iter=30, tol=1e-5, ftol=1e-10):
-    """Minimise the objective of one frame from z0 (same steps as :func:`_solve_frames`).  Returns (z, F, it)."""
+    """Minimise the objective of one frame from z0 (same steps as :func:`solve_frames`).  Returns (z, F, it)."""
     with np.errstate(divide="ignore"):
         vq = 1.0 / q
     uniform = bool(np.all(vq == vq[0]))
@@ -455,7 +455,7 @@ def _nearest_training_latent(gp: GPMap, Xo, O):
     return Z0
 
 
-def _rest_latent(gp: GPMap, a: float) -> np.ndarray:
+def rest_latent(gp: GPMap, a: float) -> np.ndarray:
     """The model's most probable latent with no data: argmin a·log σ²(z) + ‖z‖²/2, started at the best training
     latent (dz,)."""
     d = gp.d
@@ -475,7 +475,7 @@ def _warm_start(gp: GPMap, Xo, O, P, sigma_c2_floor: float):
     if obs.any():
         rho = 1.0 / gp.theta[2] + sigma_c2_floor
         Qm = O[obs] / rho
-        Zw, _, _ = _solve_frames(gp, Z0[obs], Xo[obs], Qm, 0.0, use_var=False, max_iter=WARM_ITER, tol=WARM_TOL,
+        Zw, _, _ = solve_frames(gp, Z0[obs], Xo[obs], Qm, 0.0, use_var=False, max_iter=WARM_ITER, tol=WARM_TOL,
                                  ftol=WARM_FTOL)
         Z0[obs] = Zw
     return Z0
@@ -498,9 +498,9 @@ def _independent(gp, Xo, O, P, a, Zw):
     F = np.zeros(T)
     it = 0
     if obs.any():
-        Z[obs], F[obs], it = _solve_frames(gp, Zw[obs], Xo[obs], P[obs], a)
+        Z[obs], F[obs], it = solve_frames(gp, Zw[obs], Xo[obs], P[obs], a)
     if (~obs).any():
-        z_rest = _rest_latent(gp, a)
+        z_rest = rest_latent(gp, a)
         Z[~obs] = z_rest
         F[~obs] = frame_objective(gp, z_rest[None], np.zeros((1, d)), np.zeros((1, d)), a, want=0)[0]
     X, s = _clean_x(gp, Z, Xo, P)
@@ -532,7 +532,7 @@ def _online(gp, Xo, O, P, a, Zw, u, tp):
             starts.append(Z[k - 1])
         if not starts:
             if z_rest is None:
-                z_rest = _rest_latent(gp, a)
+                z_rest = rest_latent(gp, a)
             starts.append(z_rest)
         q2 = q[None]
         c2 = c[None]
@@ -667,7 +667,7 @@ def _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter):
         Z0[~obs] = Z0[near[~obs]]
     # polish each frame on its own full objective first (vectorised), then the joint smoother
     if OFFLINE_PREPOLISH:
-        Z0[obs], _, _ = _solve_frames(gp, Z0[obs], Xo[obs], P[obs], a, max_iter=OFFLINE_PREPOLISH, tol=1e-3)
+        Z0[obs], _, _ = solve_frames(gp, Z0[obs], Xo[obs], P[obs], a, max_iter=OFFLINE_PREPOLISH, tol=1e-3)
     prob = _OfflineProblem(gp, Xo, P, a, u, tp)
     # precondition with each frame's curvature (its neighbours' temporal links counted as observations):
     # z = z0 + L⁻ᵀw with H_k = L Lᵀ, so that L-BFGS sees a problem of roughly unit curvature per frame
