@@ -46,13 +46,22 @@ class RunSummary:
             if key in self.info:
                 lines.append(f"{label:<11} {self.info[key]}")
         lines.append(f"time        {self.seconds:.2f} s")
-        outputs = [str(p) for p in (self.root, self.generated) if p is not None] + [
-            str(p) for p in self.info.get("files", [])]
+        outputs = [_shown(p) for p in (self.root, self.generated) if p is not None] + [
+            _shown(p) for p in self.info.get("files", [])]
         if outputs:
             lines.append("outputs     " + "\n            ".join(outputs))
         if self.info.get("written"):
             lines.append("written     " + "\n            ".join(self.info["written"]))
         return "\n".join(lines)
+
+
+def _shown(path) -> str:
+    """``path`` as the summary shows it: relative to the current folder when inside it, else absolute."""
+    p = Path(path)
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)
 
 
 def open_shot(shot: str | os.PathLike, graph: str | None = None, *, labels=None):

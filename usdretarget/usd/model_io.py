@@ -348,7 +348,7 @@ def write_model_layer(
         (written,) = atomic_export([(layer, dest)])
     except OSError as exc:
         raise InputError(f"{dest}: cannot write the model layer ({exc})") from None
-    _log.info("wrote model layer %s (%d entries)", written, len(encoded))
+    _log.debug("wrote model layer %s (%d entries)", written, len(encoded))  # a run logs the final name on publish
     return written
 
 
