@@ -52,7 +52,8 @@ def test_diff_exit_codes_and_output(tmp_path, capsys):
     assert capsys.readouterr().out.strip().splitlines()[-2:] == ["... 1 more", "2 difference(s)"]
     assert main(["diff", str(a), str(b), "--json", "--composed"]) == 1
     data = json.loads(capsys.readouterr().out)
-    assert [(d["path"], d["time"], d["kind"]) for d in data] == [
+    assert (data["equal"], data["count"], data["composed"]) == (False, 2, True)
+    assert [(d["path"], d["time"], d["kind"]) for d in data["differences"]] == [
         ("/World/Markers.points", 2.0, "sample-value"), ("/World/Markers.points", 3.0, "sample-added")]
 
 
