@@ -25,6 +25,7 @@ from __future__ import annotations
 import fnmatch
 import math
 import os
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -69,51 +70,94 @@ class Tolerances:
 
     @classmethod
     def from_mapping(cls, data: Mapping, *, source: str = "tolerances", rtol: float = 1e-6,
-                     atol: float = 1e-9) -> Tolerances:
+                     atol: float = 1e-9, text: str | None = None) -> Tolerances:
         """Tolerances from a parsed TOML mapping; ``rtol``/``atol`` are used where ``[default]`` leaves a
-        key out. Raises InputError naming ``source`` and the offending key."""
+        key out. Raises InputError naming ``source``, the offending key and, given the file's ``text``,
+        its line."""
+        try:
+            return cls._from_mapping(data, source, rtol, atol)
+        except _KeyError as exc:
+            line = _line_of(text, exc.table, exc.nth, exc.key) if text is not None else None
+            where = f"{source}, line {line}" if line else source
+            raise InputError(f"{where}: {exc.message}") from None
+
+    @classmethod
+    def _from_mapping(cls, data, source, rtol, atol) -> Tolerances:
         if not isinstance(data, Mapping):
             raise InputError(f"{source}: expected a table of tolerances, got {type(data).__name__}")
         for key in data:
             if key not in _TOP_KEYS:
-                raise InputError(f"{source}: unknown key {key!r} (expected [default] and [[attribute]] tables)")
+                raise _KeyError(None, 0, key, f"unknown key {key!r} (expected [default] and [[attribute]] tables)")
         default = data.get("default", {})
         if not isinstance(default, Mapping):
             raise InputError(f"{source}: 'default' must be a table ([default])")
         for key in default:
             if key not in _DEFAULT_KEYS:
-                raise InputError(f"{source}: unknown key 'default.{key}' (expected rtol, atol)")
-        rtol = _tolerance(default.get("rtol", rtol), f"{source}: default.rtol")
-        atol = _tolerance(default.get("atol", atol), f"{source}: default.atol")
+                raise _KeyError("default", 0, key, f"unknown key 'default.{key}' (expected rtol, atol)")
+        rtol = _tolerance(default.get("rtol", rtol), ("default", 0, "rtol"), "default.rtol")
+        atol = _tolerance(default.get("atol", atol), ("default", 0, "atol"), "default.atol")
         items = data.get("attribute", [])
         if not isinstance(items, list):
             raise InputError(f"{source}: 'attribute' must be an array of tables ([[attribute]])")
         rules = []
         for i, item in enumerate(items, start=1):
-            where = f"{source}: attribute #{i}"
+            where = f"attribute #{i}"
             if not isinstance(item, Mapping):
-                raise InputError(f"{where}: expected a table ([[attribute]])")
+                raise _KeyError("attribute", i, None, f"{where}: expected a table ([[attribute]])")
             for key in item:
                 if key not in _RULE_KEYS:
-                    raise InputError(f"{where}: unknown key {key!r} (expected path, rtol, atol)")
+                    raise _KeyError("attribute", i, key, f"{where}: unknown key {key!r} (expected path, rtol, atol)")
             pattern = item.get("path")
             if not isinstance(pattern, str) or not pattern:
-                raise InputError(f"{where}: 'path' (a property path glob such as \"*.blendShapeWeights\") "
-                                 "is required")
+                raise _KeyError("attribute", i, "path" if "path" in item else None,
+                                f"{where}: 'path' (a property path glob such as \"*.blendShapeWeights\") "
+                                "is required")
             rules.append(AttributeTolerance(
                 pattern,
-                None if "rtol" not in item else _tolerance(item["rtol"], f"{where} ({pattern}).rtol"),
-                None if "atol" not in item else _tolerance(item["atol"], f"{where} ({pattern}).atol")))
+                None if "rtol" not in item else _tolerance(item["rtol"], ("attribute", i, "rtol"),
+                                                           f"{where} ({pattern}).rtol"),
+                None if "atol" not in item else _tolerance(item["atol"], ("attribute", i, "atol"),
+                                                           f"{where} ({pattern}).atol")))
         return cls(rtol, atol, tuple(rules))
 
 
-def _tolerance(value, where: str) -> float:
+class _KeyError(Exception):
+    """A bad key or value at ``key`` of table ``table`` (its ``nth`` occurrence for arrays of tables)."""
+
+    def __init__(self, table: str | None, nth: int, key: str | None, message: str):
+        super().__init__(message)
+        self.table, self.nth, self.key, self.message = table, nth, key, message
+
+
+def _tolerance(value, at: tuple, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"{where}: expected a number, got {value!r}")
+        raise _KeyError(*at, f"{where}: expected a number, got {value!r}")
     value = float(value)
     if not (math.isfinite(value) and value >= 0):
-        raise InputError(f"{where}: expected a finite non-negative tolerance, got {value!r}")
+        raise _KeyError(*at, f"{where}: expected a finite non-negative tolerance, got {value!r}")
     return value
+
+
+def _line_of(text: str, table: str | None, nth: int, key: str | None) -> int | None:
+    """1-based line of ``key`` in the ``nth`` ``[table]``/``[[table]]`` of a TOML ``text`` (the top level
+    for ``table=None``), or of the table header itself when ``key`` is None; None if not found (a best
+    effort for error messages: dotted keys and inline tables are not followed)."""
+    header = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\"' -]+?)\s*\]\]?\s*(#.*)?$")
+    key_re = re.compile(r"^\s*[\"']?" + re.escape(key) + r"[\"']?\s*=") if key else None
+    current, seen = None, 0
+    for number, line in enumerate(text.splitlines(), start=1):
+        m = header.match(line)
+        if m:
+            current = m.group(1).strip("\"' ")
+            if current == table:
+                seen += 1
+                if key_re is None and seen == max(nth, 1):
+                    return number
+            continue
+        if key_re is not None and current == table and (table is None or seen == max(nth, 1)) \
+                and key_re.match(line):
+            return number
+    return None
 
 
 def load_tolerances(path, *, rtol: float = 1e-6, atol: float = 1e-9) -> Tolerances:
@@ -130,11 +174,15 @@ def load_tolerances(path, *, rtol: float = 1e-6, atol: float = 1e-9) -> Toleranc
             raise InputError(f"{name}: reading tolerances needs Python 3.11+ or the tomli package") from None
     try:
         with open(name, "rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read()
+        text = raw.decode("utf-8")
+        data = tomllib.loads(text)
     except FileNotFoundError:
         raise InputError(f"{name}: tolerances file not found") from None
     except OSError as exc:
         raise InputError(f"{name}: cannot read the tolerances file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{name}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{name}: not valid TOML: {exc}") from None
-    return Tolerances.from_mapping(data, source=name, rtol=rtol, atol=atol)
+    return Tolerances.from_mapping(data, source=name, rtol=rtol, atol=atol, text=text)
