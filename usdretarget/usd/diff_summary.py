@@ -17,15 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from pxr import Sdf
 
-from usdretarget.usd.diff import SAMPLE_KINDS, Difference
+from usdretarget.usd.diff import SAMPLE_KINDS, Difference, _fmt_time, _numeric
 
 __all__ = ["SampleRun", "SummaryRecord", "difference_record", "group_samples", "json_value", "summarize"]
-
-
-def _fmt_time(t: float | None) -> str:
-    if t is None:
-        return "-"
-    return str(int(t)) if float(t).is_integer() else repr(float(t))
 
 
 def _fmt_max(max_abs: float, time: float | None, index, channel: str | None) -> str:
@@ -250,8 +244,6 @@ def json_value(value):
     """A USD value as JSON: numbers as numbers, numeric vectors/matrices/arrays as (nested) lists, token
     and string arrays as lists of strings, None as null, anything else as its text. NaN and infinities,
     which JSON lacks, become the strings ``"nan"``, ``"inf"``, ``"-inf"``."""
-    from usdretarget.usd.diff import _numeric
-
     if value is None or isinstance(value, (bool, str)):
         return value
     if isinstance(value, (int, float, np.number)) and not isinstance(value, np.bool_):
