@@ -30,7 +30,7 @@ import numpy as np
 from pxr import Tf, Usd, UsdGeom, UsdValidation
 
 from usdretarget.errors import InputError
-from usdretarget.usd.diff import _numeric
+from usdretarget.usd.diff import numeric
 from usdretarget.usd.output import open_stage
 from usdretarget.usd.schemas import API_SCHEMAS, SCHEMA_TYPES
 
@@ -151,7 +151,7 @@ def _marker_checks(prim: Usd.Prim) -> list[Issue]:
 
 
 def _is_float(value) -> bool:
-    arr = _numeric(value)
+    arr = numeric(value)
     return arr is not None and arr.dtype.kind == "f"
 
 
@@ -166,7 +166,7 @@ def _finite_checks(prim: Usd.Prim) -> list[Issue]:
             continue  # not floating point (the value type is the same at every time)
         candidates = [(t, attr.Get(t)) for t in times] if times else [(None, first)]
         bad_times = [t for t, value in candidates
-                     if (arr := _numeric(value)) is not None and not np.isfinite(arr).all()]
+                     if (arr := numeric(value)) is not None and not np.isfinite(arr).all()]
         if bad_times:
             where = "its default value" if bad_times[0] is None else f"{len(bad_times)} time sample(s)"
             issues.append(Issue("error", "usdretarget:NonFinite", str(attr.GetPath()),

@@ -102,16 +102,16 @@ class Difference:
         return (self.path, self.time is not None, self.time or 0.0, _KIND_ORDER.get(self.kind, 99), self.message)
 
     def __str__(self) -> str:
-        when = f" @ {_fmt_time(self.time)}" if self.time is not None else ""
+        when = f" @ {fmt_time(self.time)}" if self.time is not None else ""
         return f"{self.path}{when}: {self.kind}: {self.message}"
 
 
-def _fmt_time(t: float) -> str:
+def fmt_time(t: float) -> str:
     return str(int(t)) if float(t).is_integer() else repr(float(t))
 
 
 # -------------------------------------------------------------------------------------------- values
-def _numeric(value) -> np.ndarray | None:
+def numeric(value) -> np.ndarray | None:
     """A numpy view of a numeric USD value (scalars, Gf types, Vt arrays), or None if not numeric."""
     if value is None or isinstance(value, (str, bytes, Sdf.AssetPath, Sdf.Path)):
         return None
@@ -161,7 +161,7 @@ def _compare(a, b, rtol: float, atol: float) -> tuple[bool, str, dict | None]:
             if not ok:
                 return False, f"[{key!r}] {detail}", None
         return True, "", None
-    na, nb = _numeric(a), _numeric(b)
+    na, nb = numeric(a), numeric(b)
     if na is not None and nb is not None:
         if na.shape != nb.shape:
             return False, f"shape {na.shape} != {nb.shape}", None

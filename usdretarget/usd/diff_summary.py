@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from pxr import Sdf
 
-from usdretarget.usd.diff import SAMPLE_KINDS, Difference, _fmt_time, _numeric
+from usdretarget.usd.diff import SAMPLE_KINDS, Difference, fmt_time, numeric
 
 __all__ = ["SampleRun", "SummaryRecord", "difference_record", "group_samples", "json_value", "summarize"]
 
@@ -25,7 +25,7 @@ __all__ = ["SampleRun", "SummaryRecord", "difference_record", "group_samples", "
 def _fmt_max(max_abs: float, time: float | None, index, channel: str | None) -> str:
     text = f"max |a-b| = {max_abs:.6g}"
     if time is not None:
-        text += f" @ {_fmt_time(time)}"
+        text += f" @ {fmt_time(time)}"
     if index:
         text += f" at {tuple(index)}"
     if channel:
@@ -82,7 +82,7 @@ class SummaryRecord:
         if self.kind != "samples":
             return f"{self.path}: {self.kind}: {self.message}"
         text = (f"{self.path}: {self.samples_differ} of {self.samples_total} samples differ in "
-                f"[{_fmt_time(self.first_time)}, {_fmt_time(self.last_time)}]")
+                f"[{fmt_time(self.first_time)}, {fmt_time(self.last_time)}]")
         parts = [(self.samples_value, "by value"), (self.samples_added, "only in b"),
                  (self.samples_removed, "only in a")]
         parts = [f"{n} {what}" for n, what in parts if n]
@@ -127,7 +127,7 @@ class SampleRun:
     channel: str | None = None
 
     def __str__(self) -> str:
-        span = f"{self.path} @ [{_fmt_time(self.first_time)}, {_fmt_time(self.last_time)}]: {self.kind}: "
+        span = f"{self.path} @ [{fmt_time(self.first_time)}, {fmt_time(self.last_time)}]: {self.kind}: "
         of = f" of {self.samples_total}" if self.samples_total else ""
         if self.kind == "sample-value":
             text = f"{self.count}{of} samples differ"
@@ -250,7 +250,7 @@ def json_value(value):
         return _json_float(value) if isinstance(value, (float, np.floating)) else int(value)
     if isinstance(value, np.bool_):
         return bool(value)
-    arr = _numeric(value)
+    arr = numeric(value)
     if arr is not None:
         if arr.dtype.kind == "f":
             return _json_floats(arr.astype(np.float64).tolist())

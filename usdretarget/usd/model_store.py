@@ -79,7 +79,7 @@ class DeferredModels:
 
     def publish(self) -> list[Path]:
         """Rename the staged layers to their destinations; returns them."""
-        from usdretarget.usd.output import _reload_cached
+        from usdretarget.usd.output import reload_cached
 
         done = []
         for p in self.pending:
@@ -87,7 +87,7 @@ class DeferredModels:
                 continue
             os.replace(p.temp, p.path)
             p.temp = None
-            _reload_cached(p.path)
+            reload_cached(p.path)
             log.info("wrote model layer %s", p.path)
             done.append(p.path)
         self.pending = []

@@ -134,7 +134,7 @@ def _export(layer: Sdf.Layer, temp: Path) -> None:
         raise OSError(f"{temp}: could not write layer")
 
 
-def _reload_cached(path: Path) -> None:
+def reload_cached(path: Path) -> None:
     """A layer of that path already open in this process is reloaded so it sees the new file."""
     cached = Sdf.Layer.Find(str(path))
     if cached is not None:
@@ -173,7 +173,7 @@ def atomic_export(layers: Sequence[tuple[Sdf.Layer, str | os.PathLike]]) -> list
         _unlink_quietly(temp for temp, _ in pending)
         raise
     for _, final in pending:
-        _reload_cached(final)
+        reload_cached(final)
     return [final for _, final in pending]
 
 
@@ -286,7 +286,7 @@ def _commit_pair(generated_layer: Sdf.Layer, generated: Path, make_root, root_pa
             raise
         _log.warning("%s: written, but it names %s (%s); the next run renames it", root_path, pending.name, exc)
     for final in (generated, root_path):
-        _reload_cached(final)
+        reload_cached(final)
 
 
 # ---------------------------------------------------------------------------------------- generated
