@@ -6,6 +6,8 @@
 COMMAND_MODULES = (
     "demo",
     "run",
+    "batch",
+    "test",
     "nodes",
     "graph",
     "diff",
