@@ -33,6 +33,8 @@ CHARACTER_ANIM = "/Character/Anim"
 GRAPH_PATH = "/Graph"
 TRAIN_SHOT, MAP_SHOT = "s010", "s020"
 MAP_SEED = 20
+#: first frames (within a block) of the seeded 5-frame occlusions: clear of the sample's labelled frames
+OCCLUSION_STARTS = (40, 75, 90, 130, 155, 170)
 
 
 def performance(n_frames: int, seed: int, *, shift_first: bool = False) -> dict[str, np.ndarray]:
@@ -41,7 +43,7 @@ def performance(n_frames: int, seed: int, *, shift_first: bool = False) -> dict[
     The take is blocks of :data:`BLOCK` frames of the sample's scripted performance, each shifted in time by a
     seeded amount (the first block unshifted unless ``shift_first``, so the sample's labelled frames still show
     the labelled expressions), under the sample's head motion, with seeded marker noise (0.01 cm) and two
-    seeded 5-frame occlusions per block. Invalid points hold the last valid value (never NaN)."""
+    seeded 5-frame occlusions per block (never on the sample's labelled frames). Invalid points hold the last valid value (never NaN)."""
     rng = np.random.default_rng(seed)
     n_blocks = -(-n_frames // BLOCK)
     shifts = rng.uniform(0.0, BLOCK, n_blocks)
@@ -54,7 +56,7 @@ def performance(n_frames: int, seed: int, *, shift_first: bool = False) -> dict[
     movable = [i for i, n in enumerate(face.MARKER_NAMES) if n not in face.RIGID_MARKERS]
     for b in range(n_blocks):
         for m in rng.choice(movable, 2, replace=False):
-            first = b * BLOCK + int(rng.integers(10, BLOCK - 15))
+            first = b * BLOCK + int(rng.choice(OCCLUSION_STARTS))
             valid[first:min(first + 5, n_frames), m] = False
     for t in range(1, n_frames):
         hidden = ~valid[t]

@@ -83,6 +83,7 @@ def dependencies(names: list[str], plans: list[ShotPlan], out_root: str | os.Pat
         by_name.setdefault(os.path.basename(path), []).append(path)
     after: dict[int, set[int]] = {i: set() for i in range(len(plans))}
     refused: dict[int, tuple[int, str]] = {}
+    unread = [names[i] for i, plan in enumerate(plans) if plan.error is not None]
     for i, plan in enumerate(plans):
         if plan.error is not None:
             continue
@@ -99,6 +100,8 @@ def dependencies(names: list[str], plans: list[ShotPlan], out_root: str | os.Pat
                     hint = (f"; a shot of the batch writes {near[0]}"
                             + (" (with --out-root, models are written under the output root: point modelPath there"
                                " or run without --out-root)" if out_root is not None else ""))
+                elif unread:
+                    hint = f" (what {', '.join(unread)} would train is unknown: they could not be read)"
                 refused[i] = (2, f"{where}: model layer {path} not found, and no shot of the batch trains it{hint}")
                 break
     graph = nx.DiGraph()
