@@ -79,8 +79,9 @@ def _new_layer(path: Path, doc: str, n_frames: int | None = None) -> Usd.Stage:
     return stage
 
 
-def write_actor(path: Path, take: dict[str, np.ndarray], usdc: bool = False) -> Path:
-    """The actor layer: ``/Actor/Markers`` (a MocapMarkersAPI Points prim, 24 fps, cm) of ``take``."""
+def write_actor(path: Path, take: dict[str, np.ndarray]) -> Path:
+    """The actor layer at ``path`` (``.usda`` or ``.usdc``): ``/Actor/Markers`` (a MocapMarkersAPI Points prim,
+    24 fps, cm) of ``take``."""
     markers, valid = take["markers"], take["valid"]
     n = markers.shape[0]
     stage = _new_layer(path, f"Actor facial capture: {len(face.MARKER_NAMES)} markers, {n} frames at 24 fps, cm.", n)

@@ -42,10 +42,15 @@ def _load_tolerances(path: str | None):
 
     if not path:
         return None
-    import usdretarget.usd.diff as diff
+    import importlib
 
-    if hasattr(diff, "load_tolerances"):
-        return diff.load_tolerances(path)
+    for name in ("usdretarget.usd.tolerances", "usdretarget.usd.diff"):  # the diff's own TOML reader, if any
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError:
+            continue
+        if hasattr(module, "load_tolerances"):
+            return module.load_tolerances(path)
     try:
         import tomllib
     except ModuleNotFoundError:  # Python < 3.11
