@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import os
 import time
+from pathlib import Path
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 
 from usdretarget.batch.executors import dask_executor, default_workers, local_executor
@@ -48,6 +49,7 @@ def _execute(executor: Executor, shots: list[Shot], plans: list[ShotPlan], resul
             log.error("%s: %s", shots[i].name, outcome.message)
 
     while pending or running:
+        before = len(pending)
         for i in sorted(pending):
             deps = after[i]
             bad = [j for j in deps if j not in pending and not results[j].ok and j not in running.values()]
@@ -66,9 +68,11 @@ def _execute(executor: Executor, shots: list[Shot], plans: list[ShotPlan], resul
                     continue
                 running[fut] = i
         if not running:
-            if pending:  # only shots whose dependencies can never succeed are left (handled above next turn)
-                continue
-            break
+            if pending and len(pending) == before:  # nothing can start: never expected (cycles are refused)
+                for i in sorted(pending):
+                    finish(i, RunOutcome("failed", 1, "not run: the shots it waits for never finished"))
+                pending.clear()
+            continue
         done, _ = wait(list(running), return_when=FIRST_COMPLETED)
         for fut in done:
             i = running.pop(fut)
@@ -90,8 +94,12 @@ def run_batch(shots: list[str | os.PathLike], *, workers: int | None = None, out
     after it; a failing shot does not stop the others. Bad arguments (a missing shot, an empty or bad list) raise
     InputError before anything runs; everything else is reported per shot in the returned :class:`BatchReport`.
     """
+    from usdretarget.usd.shot import is_graph_file
+
     start = time.perf_counter()
     paths = expand_shot_args([str(s) for s in shots])
+    if graph and is_graph_file(graph):
+        graph = str(Path(graph).resolve())  # workers (a Dask cluster's too) may not share this process's folder
     records = assign_output_dirs(paths, out_root)
     if scheduler:
         context, n_workers = dask_executor(scheduler), None
