@@ -56,6 +56,16 @@ def test_perturbed_golden_fails_with_differences_and_junit(setup, capsys, tmp_pa
     assert suite.get("failures") == "1"
     [failure] = list(suite.iter("failure"))
     assert "/Character/Anim.blendShapeWeights" in failure.get("message")
+    # a per-attribute tolerance on another attribute does not excuse it; one on the weights does; so does leaving
+    # the prim out
+    tol = tmp_path / "tol.toml"
+    tol.write_text('[[attribute]]\npath = "*.jawRotate"\natol = 1.0\n')
+    assert main(["-q", "test", *map(str, shots), "--golden", str(perturbed), "--tolerances", str(tol)]) == 1
+    assert "at (3,) [smileL]" in capsys.readouterr().out  # the summary line names the channel
+    tol.write_text('[[attribute]]\npath = "/Character/Anim.blendShapeWeights"\natol = 0.1\n')
+    assert main(["-q", "test", *map(str, shots), "--golden", str(perturbed), "--tolerances", str(tol)]) == 0
+    assert main(["-q", "test", *map(str, shots), "--golden", str(perturbed), "--ignore-path", "/Character*"]) == 0
+    capsys.readouterr()
     # a generous tolerance accepts the change; --update then restores the golden file
     assert main(["-q", "test", *map(str, shots), "--golden", str(perturbed), "--atol", "0.1"]) == 0
     assert main(["-q", "test", *map(str, shots), "--golden", str(perturbed), "--update"]) == 0

@@ -6,7 +6,6 @@ The golden file of shot ``s010.usda`` is ``GOLDEN/s010_retarget.usdc``. Layers c
 
 from __future__ import annotations
 
-import inspect
 import os
 import shutil
 import tempfile
@@ -22,14 +21,16 @@ GENERATED_SUFFIX = "_retarget.usdc"
 @dataclass
 class GoldenCheck:
     """One shot's regression result: ``status`` "pass" / "fail" / "updated" / "created", the differences as
-    text (``differences``; their count in ``n_differences``), and ``message`` (why it failed, or what changed)."""
+    summary lines (``differences``: one per differing attribute, the first few; ``n_lines`` in all;
+    ``n_differences`` the differences they summarise), and ``message`` (why it failed, or what changed)."""
 
     name: str
     stem: str
     status: str
     golden: str
     n_differences: int = 0
-    differences: list[str] = field(default_factory=list)
+    differences: list[str] = field(default_factory=list)  # summary lines (one per differing attribute), first few
+    n_lines: int = 0  # summary lines in all
     message: str = ""
 
     @property
@@ -43,18 +44,13 @@ def golden_path(golden_dir: str | os.PathLike, shot: str | os.PathLike) -> Path:
 
 
 def diff_options(rtol: float, atol: float, ignore_paths=None, tolerances=None) -> dict:
-    """Keyword arguments for ``diff_layers``; ``ignore_paths`` and ``tolerances`` only when given (InputError
-    when this version of ``diff_layers`` does not take them)."""
-    from usdretarget.usd.diff import diff_layers
-
+    """Keyword arguments for :func:`usdretarget.usd.diff.diff_layers`: float tolerances, prim-path globs left out
+    (``ignore_paths``) and per-attribute tolerances (a ``usdretarget.usd.tolerances.Tolerances``)."""
     options: dict = {"rtol": rtol, "atol": atol}
-    accepted = inspect.signature(diff_layers).parameters
-    for key, value, flag in (("ignore_paths", ignore_paths, "--ignore-path"),
-                             ("tolerances", tolerances, "--tolerances")):
-        if value:
-            if key not in accepted:
-                raise InputError(f"{flag}: this version of usdretarget's diff does not support it")
-            options[key] = value
+    if ignore_paths:
+        options["ignore_paths"] = list(ignore_paths)
+    if tolerances is not None:
+        options["tolerances"] = tolerances
     return options
 
 
@@ -75,6 +71,7 @@ def check_shot(result: ShotResult, golden_dir: str | os.PathLike, *, update: boo
     """Compare (or with ``update``: refresh) the golden layer of one batch result (``diff_kwargs``: see
     :func:`diff_options`)."""
     from usdretarget.usd.diff import diff_layers
+    from usdretarget.usd.diff_summary import summarize
 
     stem = Path(result.path).stem
     golden = golden_path(golden_dir, result.path)
@@ -92,7 +89,8 @@ def check_shot(result: ShotResult, golden_dir: str | os.PathLike, *, update: boo
         return check
     diffs = diff_layers(golden, generated, **diff_kwargs)
     check.n_differences = len(diffs)
-    check.differences = [str(d) for d in diffs[:show]]
+    lines = [str(r) for r in summarize(diffs)]
+    check.differences, check.n_lines = lines[:show], len(lines)
     if not diffs:
         check.status = "pass"
     elif update:

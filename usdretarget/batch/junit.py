@@ -24,8 +24,8 @@ def junit_xml(checks: list[GoldenCheck], seconds: dict[str, float], suite: str =
             fail = ET.SubElement(case, "failure", message=first, type="GoldenMismatch" if c.n_differences else
                                  "RunFailed")
             fail.text = "\n".join([c.message, *c.differences]
-                                  + ([f"... {c.n_differences - len(c.differences)} more"]
-                                     if c.n_differences > len(c.differences) else []))
+                                  + ([f"... {c.n_lines - len(c.differences)} more"]
+                                     if c.n_lines > len(c.differences) else []))
         elif c.message:
             ET.SubElement(case, "system-out").text = c.message
     ET.indent(root)

@@ -37,34 +37,11 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _load_tolerances(path: str | None):
-    from usdretarget.errors import InputError
+def _load_tolerances(path: str | None, rtol: float, atol: float):
+    """The ``--tolerances`` file (``usdretarget.usd.tolerances``; --rtol/--atol fill what its [default] omits)."""
+    from usdretarget.usd.tolerances import load_tolerances
 
-    if not path:
-        return None
-    import importlib
-
-    for name in ("usdretarget.usd.tolerances", "usdretarget.usd.diff"):  # the diff's own TOML reader, if any
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError:
-            continue
-        if hasattr(module, "load_tolerances"):
-            return module.load_tolerances(path)
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python < 3.11
-        try:
-            import tomli as tomllib
-        except ModuleNotFoundError as exc:
-            raise InputError("--tolerances needs Python >= 3.11 (tomllib) or the tomli package") from exc
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except OSError as exc:
-        raise InputError(f"--tolerances {path}: cannot be read ({exc.strerror})") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"--tolerances {path}: not valid TOML ({exc})") from exc
+    return load_tolerances(path, rtol=rtol, atol=atol) if path else None
 
 
 def _print(check) -> None:
@@ -76,7 +53,7 @@ def _print(check) -> None:
     if check.status in ("fail", "updated"):
         for line in check.differences:
             print(f"    {line}")
-        more = check.n_differences - len(check.differences)
+        more = check.n_lines - len(check.differences)
         if more > 0:
             print(f"    ... {more} more")
 
@@ -97,7 +74,8 @@ def run(args) -> int:
         raise InputError(f"--golden {golden}: not a folder")
     if not golden.is_dir() and not args.update:
         raise InputError(f"--golden {golden}: folder not found (create the golden files with --update)")
-    options = diff_options(args.rtol, args.atol, args.ignore_path or None, _load_tolerances(args.tolerances))
+    options = diff_options(args.rtol, args.atol, args.ignore_path or None,
+                           _load_tolerances(args.tolerances, args.rtol, args.atol))
     check_names(expand_shot_args(args.shots))  # bad arguments exit 2 before anything runs
     with tempfile.TemporaryDirectory(prefix="usdretarget-test-") as tmp:
         report = run_from_args(args, args.out_root or tmp)
