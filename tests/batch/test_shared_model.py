@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from usdretarget.batch import run_batch
+from usdretarget.usd.diff import diff_layers
 from usdretarget.graph.usd_graph import author_node
 from usdretarget.sample_stages import shared_model
 from usdretarget_nodes import LoadModel
@@ -54,12 +55,31 @@ def test_model_nobody_trains_fails_that_shot(sample):
     assert "/Graph/Model.inputs:modelPath" in r.outcome.message and "no shot of the batch trains it" in r.outcome.message
 
 
-def test_out_root_mismatch_is_explained(sample, tmp_path):
+def test_out_root_reads_the_model_the_batch_wrote_there(sample, tmp_path):
+    """With an output root the training shot writes its model under it; the dependent reads that one (its
+    LoadModel path names the home beside the training shot, where nothing is written)."""
     train, mapped = sample
-    report = run_batch([train, mapped], workers=1, out_root=tmp_path / "out")
-    assert _result(report, "s010").ok
-    message = _result(report, "s020").outcome.message
-    assert "with --out-root" in message and str(tmp_path / "out" / "s010" / "s010_model.usdc") in message
+    out = tmp_path / "out"
+    report = run_batch([train, mapped], workers=2, out_root=out)
+    assert report.exit_code == 0, report.table()
+    assert _result(report, "s020").after == [_result(report, "s010").name]
+    assert (out / "s010" / "s010_model.usdc").is_file() and not (train.parent / "s010_model.usdc").exists()
+    assert (out / "s020" / "s020_retarget.usdc").is_file()
+    # the same animation as the run without an output root
+    beside = run_batch([train, mapped], workers=1)
+    assert beside.exit_code == 0
+    assert diff_layers(out / "s020" / "s020_retarget.usdc", mapped.parent / "s020_retarget.usdc") == []
+
+
+def test_usdretarget_test_on_a_shared_model_batch(sample, tmp_path, capsys):
+    """`usdretarget test` runs into a temporary output root: the dependent still finds the model."""
+    from usdretarget.cli import main
+
+    train, mapped = sample
+    golden = tmp_path / "golden"
+    assert main(["-q", "test", str(train), str(mapped), "--golden", str(golden), "--update"]) == 0
+    assert main(["-q", "test", str(train), str(mapped), "--golden", str(golden)]) == 0
+    assert "2 of 2 shot(s) passed" in capsys.readouterr().out
 
 
 def test_failed_producer_fails_its_dependents(sample):

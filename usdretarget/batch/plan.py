@@ -18,11 +18,13 @@ LOAD_MODEL = "LoadModel"
 @dataclass
 class ShotPlan:
     """What one shot's validated graph writes and reads: ``produces`` (absolute paths of the files its
-    ``output_file`` ports write, model layers), ``loads`` ({LoadModel ``<node>.inputs:modelPath``: absolute path}),
+    ``output_file`` ports write, model layers), ``homes`` (where each would be written beside the shot, as a run
+    without an output root writes it, -> where it is produced), ``loads`` ({LoadModel ``<node>.inputs:modelPath``: absolute path}),
     ``fit_nodes`` (node paths counted as fitting: nodes that write or load a model, and everything upstream of
     them). ``error``/``exit_code`` when the shot could not be read or its graph is invalid."""
 
     produces: list[str] = field(default_factory=list)
+    homes: dict[str, str] = field(default_factory=dict)  # {path beside the shot: path produced in the output folder}
     loads: dict[str, str] = field(default_factory=dict)
     fit_nodes: list[str] = field(default_factory=list)
     error: str | None = None
@@ -44,6 +46,8 @@ def read_plan(shot: str, out_dir: str | None, graph: str | None) -> ShotPlan:
         g = validate_graph(read_graph(stage, graph_path), default_registry())
         folder = Path(out_dir) if out_dir is not None else Path(shot).parent
         produces = [str(p) for p in place_output_files(g, folder, Path(shot).stem).values()]
+        home_folder = Path(shot).parent.resolve()
+        homes = {str(home_folder / Path(p).relative_to(folder.resolve())): p for p in produces}
         loads, roots = {}, set()
         for path, data in g.nodes(data=True):
             cls = data["cls"]
@@ -56,7 +60,7 @@ def read_plan(shot: str, out_dir: str | None, graph: str | None) -> ShotPlan:
         fit = set(roots)
         for path in roots:
             fit |= nx.ancestors(g, path)
-        return ShotPlan(produces=produces, loads=loads, fit_nodes=sorted(fit))
+        return ShotPlan(produces=produces, homes=homes, loads=loads, fit_nodes=sorted(fit))
     except InputError as exc:
         return ShotPlan(error=str(exc), exit_code=2)
     except Exception as exc:  # noqa: BLE001 - reported as this shot's failure, the batch goes on
@@ -66,18 +70,27 @@ def read_plan(shot: str, out_dir: str | None, graph: str | None) -> ShotPlan:
 @dataclass
 class Dependencies:
     """``after[i]``: indices of the shots shot i waits for; ``refused[i]``: (exit code, message) of shots that
-    cannot run (a cycle, or a model layer nobody produces and no file holds)."""
+    cannot run (a cycle, or a model layer nobody produces and no file holds); ``redirects[i]``: {model layer path
+    shot i's LoadModel names: where the batch's producing shot actually writes it} (with an output root, the
+    producer writes under it, not beside its shot)."""
 
     after: dict[int, set[int]]
     refused: dict[int, tuple[int, str]]
+    redirects: dict[int, dict[str, str]] = field(default_factory=dict)
 
 
-def dependencies(names: list[str], plans: list[ShotPlan], out_root: str | os.PathLike | None = None) -> Dependencies:
+def dependencies(names: list[str], plans: list[ShotPlan]) -> Dependencies:
     """Match every LoadModel path of each plan to the model layers the other plans produce."""
     producer: dict[str, int] = {}
+    moved: dict[str, str] = {}  # home path -> produced path, for files an output root moves
     for i, plan in enumerate(plans):
         for path in plan.produces:
             producer.setdefault(path, i)
+        for home, path in plan.homes.items():
+            if home != path and home not in producer:
+                producer[home] = i
+                moved[home] = path
+    redirects: dict[int, dict[str, str]] = {}
     by_name: dict[str, list[str]] = {}
     for path in producer:
         by_name.setdefault(os.path.basename(path), []).append(path)
@@ -92,14 +105,14 @@ def dependencies(names: list[str], plans: list[ShotPlan], out_root: str | os.Pat
             if j is not None:
                 if j != i:
                     after[i].add(j)
+                if path in moved:
+                    redirects.setdefault(i, {})[path] = moved[path]
                 continue
             if not Path(path).is_file():
                 hint = ""
                 near = [p for p in by_name.get(os.path.basename(path), [])]
                 if near:
-                    hint = (f"; a shot of the batch writes {near[0]}"
-                            + (" (with --out-root, models are written under the output root: point modelPath there"
-                               " or run without --out-root)" if out_root is not None else ""))
+                    hint = f"; a shot of the batch writes a model of that name at {near[0]}"
                 elif unread:
                     hint = f" (what {', '.join(unread)} would train is unknown: they could not be read)"
                 refused[i] = (2, f"{where}: model layer {path} not found, and no shot of the batch trains it{hint}")
@@ -111,4 +124,4 @@ def dependencies(names: list[str], plans: list[ShotPlan], out_root: str | os.Pat
         text = " -> ".join(names[k] for k in cycle + cycle[:1])
         for k in cycle:
             refused.setdefault(k, (2, f"model dependency cycle: {text} (each shot trains a model the next one loads)"))
-    return Dependencies(after=after, refused=refused)
+    return Dependencies(after=after, refused=refused, redirects=redirects)

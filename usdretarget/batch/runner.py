@@ -37,7 +37,8 @@ def _plans(executor: Executor, shots: list[Shot], graph: str | None) -> list[Sho
 
 
 def _execute(executor: Executor, shots: list[Shot], plans: list[ShotPlan], results: list[ShotResult],
-             after: dict[int, set[int]], bar: Progress, graph: str | None, force: bool, wait_s: float) -> None:
+             after: dict[int, set[int]], bar: Progress, graph: str | None, force: bool, wait_s: float,
+             redirects: dict[int, dict[str, str]]) -> None:
     """Submit every shot whose dependencies succeeded, as they succeed; fail the dependents of a failed shot."""
     pending = {i for i, r in enumerate(results) if r.outcome.status == "pending"}
     running: dict[Future, int] = {}
@@ -62,7 +63,7 @@ def _execute(executor: Executor, shots: list[Shot], plans: list[ShotPlan], resul
                 s = shots[i]
                 try:
                     fut = executor.submit(run_task, str(s.path), None if s.out_dir is None else str(s.out_dir),
-                                          graph, force, wait_s, plans[i].fit_nodes)
+                                          graph, force, wait_s, plans[i].fit_nodes, redirects.get(i))
                 except Exception as exc:  # noqa: BLE001 - a broken pool: this shot fails, the loop goes on
                     finish(i, RunOutcome("failed", 1, f"could not start: {type(exc).__name__}: {exc}"))
                     continue
@@ -109,7 +110,7 @@ def run_batch(shots: list[str | os.PathLike], *, workers: int | None = None, out
     results = [ShotResult(s.name, str(s.path), str(s.folder)) for s in records]
     with context as executor, Progress(len(records), "shots", enabled=progress) as bar:
         plans = _plans(executor, records, graph)
-        deps = dependencies([s.name for s in records], plans, out_root)
+        deps = dependencies([s.name for s in records], plans)
         for i, plan in enumerate(plans):
             results[i].after = [records[j].name for j in sorted(deps.after[i])]
             if plan.error is not None:
@@ -120,6 +121,6 @@ def run_batch(shots: list[str | os.PathLike], *, workers: int | None = None, out
             if results[i].outcome.status != "pending":
                 bar.update(postfix=records[i].name)
                 log.error("%s: %s", records[i].name, results[i].outcome.message)
-        _execute(executor, records, plans, results, deps.after, bar, graph, force, wait)
+        _execute(executor, records, plans, results, deps.after, bar, graph, force, wait, deps.redirects)
     return BatchReport(shots=results, workers=n_workers, scheduler=scheduler,
                        seconds=time.perf_counter() - start)

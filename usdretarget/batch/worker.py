@@ -73,8 +73,9 @@ def _leading_int(value) -> int | None:
 
 
 def run_task(shot: str, out_dir: str | None, graph: str | None, force: bool, wait: float,
-             fit_nodes: list[str]) -> RunOutcome:
-    """Run one shot with :func:`usdretarget.graph.runner.run_shot` (single-threaded BLAS); never raises."""
+             fit_nodes: list[str], model_redirects: dict[str, str] | None = None) -> RunOutcome:
+    """Run one shot with :func:`usdretarget.graph.runner.run_shot` (single-threaded BLAS; ``model_redirects``:
+    LoadModel paths -> where the batch wrote those model layers); never raises."""
     from threadpoolctl import threadpool_limits
 
     from usdretarget.errors import InputError
@@ -84,7 +85,8 @@ def run_task(shot: str, out_dir: str | None, graph: str | None, force: bool, wai
     start = time.perf_counter()
     try:
         with threadpool_limits(limits=1):
-            summary = run_shot(shot, graph=graph, out_dir=out_dir, progress=False, wait=wait, force=force)
+            summary = run_shot(shot, graph=graph, out_dir=out_dir, progress=False, wait=wait, force=force,
+                               model_redirects=model_redirects)
     except InputError as exc:
         return RunOutcome("failed", 2, str(exc), seconds=time.perf_counter() - start)
     except Exception as exc:  # noqa: BLE001 - ExecutionError and anything else: this shot failed, exit 1

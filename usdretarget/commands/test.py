@@ -3,7 +3,6 @@ shots through ``batch`` and compare each generated layer with its golden copy (a
 
 from __future__ import annotations
 
-import sys
 import tempfile
 
 

@@ -52,3 +52,19 @@ def place_output_files(graph: nx.DiGraph, out_dir: str | os.PathLike, shot_stem:
             data["literals"][port.name] = (str(final), rel, usd_type)
             placed[where] = final
     return placed
+
+
+def redirect_loaded_models(graph: nx.DiGraph, redirects: dict[str, str]) -> dict[str, str]:
+    """Point every ``LoadModel`` ``modelPath`` whose resolved path is a key of ``redirects`` at its value (a batch
+    with an output root writes a shot's model there, not beside the shot); returns {``<node>.inputs:modelPath``:
+    new path}. The key of a ``LoadModel`` covers the model's content, so a redirected read caches correctly."""
+    done: dict[str, str] = {}
+    for path, data in graph.nodes(data=True):
+        if data["cls"].type_name != "LoadModel" or "modelPath" not in data["literals"]:
+            continue
+        value, authored, usd_type = data["literals"]["modelPath"]
+        target = redirects.get(str(Path(value).resolve()))
+        if target is not None:
+            data["literals"]["modelPath"] = (str(target), authored, usd_type)
+            done[f"{path}.inputs:modelPath"] = str(target)
+    return done

@@ -110,6 +110,7 @@ def run_shot(
     labels=None,
     wait: float = 0.0,
     force: bool = False,
+    model_redirects: dict[str, str] | None = None,
 ) -> RunSummary:
     """Evaluate the shot's graph and write ``<shot>_retargeted.usda`` (+ the generated ``.usdc``).
 
@@ -120,9 +121,10 @@ def run_shot(
     are written only after the whole graph ran. ``cache``: an in-memory result cache to share between runs in
     one process. ``labels``: see :func:`open_shot`. ``force``: replace files at the names the run generates (the
     output pair, model layers) even when they are unreadable or not stamped as usdretarget's; never read-only
-    files.
+    files. ``model_redirects``: {model layer path a ``LoadModel`` names (absolute): the path to read instead}, e.g.
+    where a batch with an output root wrote the model another of its shots trained.
     """
-    from usdretarget.graph.output_files import place_output_files
+    from usdretarget.graph.output_files import place_output_files, redirect_loaded_models
     from usdretarget.graph.usd_graph import read_graph
     from usdretarget.lock import ShotLock
     from usdretarget.usd.model_io import check_model_layer_file
@@ -136,6 +138,8 @@ def run_shot(
     with ShotLock(folder, shot.stem, wait=wait, command=f"usdretarget run {shot.name}"):
         stage, graph_path = open_shot(shot, graph, labels=labels)
         g = validate_graph(read_graph(stage, graph_path), registry or default_registry())
+        if model_redirects:
+            redirect_loaded_models(g, model_redirects)
         for model_path in place_output_files(g, folder, shot.stem).values():
             check_model_layer_file(model_path, force=force)
         with OutputLayers(shot, out_dir, force=force) as out:
