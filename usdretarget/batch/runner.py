@@ -98,7 +98,7 @@ def run_batch(shots: list[str | os.PathLike], *, workers: int | None = None, out
     from usdretarget.usd.shot import is_graph_file
 
     start = time.perf_counter()
-    paths = expand_shot_args([str(s) for s in shots])
+    paths = expand_shot_args([str(s) for s in shots], need_graph=not graph)
     if graph and is_graph_file(graph):
         graph = str(Path(graph).resolve())  # workers (a Dask cluster's too) may not share this process's folder
     records = assign_output_dirs(paths, out_root)

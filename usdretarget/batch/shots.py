@@ -1,4 +1,8 @@
-"""The shots of a batch: command-line arguments (``SHOT.usda`` or ``@list.txt``) and each shot's output folder.
+"""The shots of a batch: command-line arguments (``SHOT.usda``, ``FOLDER`` or ``@list.txt``) and each shot's
+output folder.
+
+A folder stands for the shot root layers under it (:func:`usdretarget.usd.shot_discovery.find_shots`: the USD
+files no other file there composes, that usdretarget did not write, and that compose a RetargetGraph).
 
 A list file holds one shot path per line, relative to the list file's folder; blank lines and lines starting with
 ``#`` are skipped. Output folders: beside each shot, or under ``out_root`` mirrored relative to the common parent
@@ -65,13 +69,18 @@ def read_shot_list(list_file: str | os.PathLike) -> list[Path]:
     return shots
 
 
-def expand_shot_args(args: list[str]) -> list[Path]:
-    """Absolute shot paths from ``SHOT.usda`` and ``@list.txt`` arguments, in order (InputError: a missing or
-    non-USD shot, a bad list line, no shot at all, or a shot named twice)."""
+def expand_shot_args(args: list[str], *, need_graph: bool = True) -> list[Path]:
+    """Absolute shot paths from ``SHOT.usda``, ``FOLDER`` and ``@list.txt`` arguments, in order (InputError: a
+    missing or non-USD shot, a bad list line, a folder with no shot, no shot at all, or a shot named twice).
+    ``need_graph``: a folder's shots must compose a RetargetGraph (False when ``--graph`` supplies one)."""
     shots: list[Path] = []
     for arg in args:
         if arg.startswith("@"):
             shots += read_shot_list(arg[1:])
+        elif Path(arg).is_dir():
+            from usdretarget.usd.shot_discovery import find_shots
+
+            shots += find_shots(arg, need_graph=need_graph)
         else:
             shots.append(_check_shot(Path(arg), "shot"))
     if not shots:

@@ -1,4 +1,4 @@
-"""``usdretarget batch SHOT.usda… [@list.txt] [--workers N] [--out-root DIR] [--scheduler ADDRESS] [--json FILE]``:
+"""``usdretarget batch SHOT.usda|FOLDER… [@list.txt] [--workers N] [--out-root DIR] [--scheduler ADDRESS] [--json FILE]``:
 run many shots, each in its own worker process and output folder, with one summary."""
 
 from __future__ import annotations
@@ -8,9 +8,10 @@ import sys
 
 def add_batch_options(p) -> None:
     """Options shared by ``batch`` and ``test``: where and how the shots run."""
-    p.add_argument("shots", nargs="+", metavar="SHOT.usda|@LIST",
-                   help="shot root layers, or @FILE: a list with one shot path per line (relative to the list file; "
-                        "blank lines and # comments skipped)")
+    p.add_argument("shots", nargs="+", metavar="SHOT.usda|FOLDER|@LIST",
+                   help="shot root layers; a FOLDER: every shot root layer under it (USD files no other file there "
+                        "composes, not written by usdretarget, composing a RetargetGraph); or @FILE: a list with one "
+                        "shot path per line (relative to the list file; blank lines and # comments skipped)")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes on this machine (default: the CPUs available)")
     p.add_argument("--scheduler", metavar="ADDRESS",

@@ -75,7 +75,7 @@ def run(args) -> int:
         raise InputError(f"--golden {golden}: folder not found (create the golden files with --update)")
     options = diff_options(args.rtol, args.atol, args.ignore_path or None,
                            _load_tolerances(args.tolerances, args.rtol, args.atol))
-    check_names(expand_shot_args(args.shots))  # bad arguments exit 2 before anything runs
+    check_names(expand_shot_args(args.shots, need_graph=not getattr(args, "graph", None)))  # bad arguments exit 2 before anything runs
     with tempfile.TemporaryDirectory(prefix="usdretarget-test-") as tmp:
         report = run_from_args(args, args.out_root or tmp)
         checks = [check_shot(r, golden, update=args.update, show=max(args.show, 0), **options) for r in report.shots]
