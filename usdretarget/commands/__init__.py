@@ -12,6 +12,7 @@ COMMAND_MODULES = (
     "graph",
     "diff",
     "check",
+    "new_shot",
     "import_llf",
     "import_c3d",
     "label",

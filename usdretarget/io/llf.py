@@ -194,6 +194,17 @@ def _continuous_times(path: Path, stamps: np.ndarray, timecodes: list[str]) -> n
     return stamps
 
 
+def looks_like_live_link_face(path: str | Path) -> bool:
+    """True when the file (plain or gzipped) starts with the Live Link Face header's ``Timecode,BlendShapeCount``;
+    False for anything else, also for an unreadable file (the reader then says what is wrong)."""
+    try:
+        text = read_text_file(Path(path), "a Live Link Face CSV")
+    except InputError:
+        return False
+    first = text.split("\n", 1)[0].replace(" ", "")
+    return first.startswith("Timecode,BlendShapeCount")
+
+
 def read_live_link_face(path: str | Path) -> LiveLinkTake:
     """Read a Live Link Face CSV export (plain or gzipped, detected from the content) into a LiveLinkTake.
 
@@ -246,6 +257,7 @@ __all__ = [
     "LiveLinkTake",
     "TIMECODE_FPS",
     "camel",
+    "looks_like_live_link_face",
     "pascal",
     "read_live_link_face",
     "timecode_seconds",

@@ -17,9 +17,12 @@ Live Link Face take layer (defaultPrim = the SkelRoot)::
             float liveLinkFace:headYaw ... rightEyeRoll .timeSamples   radians, valid rows only
 
 Time code of a row = start + times_s * fps, exactly (the app's clock drifts by a fraction of a frame over a
-take, so codes are not whole numbers); with ``snap_tolerance`` > 0 (the CLI's ``--snap`` uses 0.5) codes are
-rounded to whole frames when every row lands within that many frames of one and no two rows share a frame.  Invalid rows
-carry no weight samples: readers must consult ``retarget:valid`` (interpolation across a gap is not data).
+take, so codes are not whole numbers); with ``snap_tolerance`` > 0 codes are rounded to whole frames when every
+row lands within that many frames of one and no two rows share a frame.  With ``whole_frames`` (the CLI's
+default) every row gets its own integer frame (:func:`frame_time_codes`), and the take's defaults come from the
+take itself: fps its nominal row rate (:func:`take_frame_rate`), start its own timecode as a frame count
+(:func:`take_start_frame`).  Invalid rows carry no weight samples: readers must consult ``retarget:valid``
+(interpolation across a gap is not data).
 """
 
 from __future__ import annotations
@@ -76,6 +79,49 @@ def take_time_codes(take: LiveLinkTake, fps: float = 30.0, start: float = 0.0, *
     if snap_tolerance > 0:
         log.warning("%s: rows do not fall on whole frames at %g fps; time codes kept exact", take.source, fps)
     return codes
+
+
+def take_frame_rate(take: LiveLinkTake) -> float:
+    """The take's frame rate in Hz: its median row rate, rounded to a whole number when within 1 % of one (the app
+    records at 30 Hz; its clock makes the measured rate 29.99..30.01)."""
+    rate = float(take.sample_rate)
+    nominal = float(round(rate))
+    return nominal if nominal > 0 and abs(rate - nominal) <= 0.01 * nominal else rate
+
+
+def take_start_frame(take: LiveLinkTake, fps: float) -> float:
+    """The take's own start timecode within its hour (MM:SS:FF of HH:MM:SS:FF, FF at 60 per second) as a whole
+    frame count at ``fps``.
+
+    The hours are left out because USD's text format writes ``timecode`` values (label and range times) with six
+    significant digits: a frame count of the full time of day (over a million frames at 30 fps after 9 am) would
+    not survive a save, while minutes, seconds and frames stay below 216,000 at 60 fps.
+    """
+    return float(np.round((take.start_seconds % 3600.0) * finite_number(fps, "--fps", positive=True)))
+
+
+def frame_time_codes(take: LiveLinkTake, fps: float = 30.0, start: float = 0.0) -> np.ndarray:
+    """(T,) integer stage time codes of a take's rows: start + the nearest free frame of times_s * fps.
+
+    Rows are rounded to whole frames; a row whose frame the previous row already holds (the app's clock drift puts
+    two rows within half a frame of one) moves to the next frame, which stays within one frame of its exact time.
+    Rows that would land more than a frame away (``fps`` much lower than the take's row rate) -> InputError naming
+    the line, suggesting ``--fps`` or ``--exact``.
+    """
+    fps = finite_number(fps, "--fps", positive=True)
+    start = finite_number(start, "--start")
+    exact = take.times_s * fps
+    index = np.arange(exact.size)
+    frames = np.maximum.accumulate(np.round(exact) - index) + index  # each row at least one frame after the last
+    off = np.flatnonzero(frames - exact >= 1.0)
+    if off.size:
+        r = int(off[0])
+        raise InputError(
+            f"{take.source}: line {r + 2}: rows are too close for whole frames at {fps:g} fps (row {r + 1} at "
+            f"{exact[r]:.2f} frames would move to {frames[r]:g}); the take's rows come at {take.sample_rate:.3g} Hz: "
+            "pass --fps at least that, or --exact to keep fractional time codes"
+        )
+    return start + frames
 
 
 def is_import_layer(layer: Sdf.Layer) -> bool:
@@ -188,12 +234,17 @@ def live_link_take_layer(
     start: float = 0.0,
     name: str | None = None,
     snap_tolerance: float = 0.0,
+    whole_frames: bool = False,
 ) -> Sdf.Layer:
     """An anonymous Sdf layer holding ``take`` as SkelRoot/Skeleton/SkelAnimation (see the module docstring).
 
-    fps is the layer's timeCodesPerSecond (and framesPerSecond); start the time code of the first row.
+    fps is the layer's timeCodesPerSecond (and framesPerSecond); start the time code of the first row;
+    ``whole_frames``: integer time codes (:func:`frame_time_codes`) instead of exact ones.
     """
-    codes = take_time_codes(take, fps, start, snap_tolerance=snap_tolerance)
+    if whole_frames:
+        codes = frame_time_codes(take, fps, start)
+    else:
+        codes = take_time_codes(take, fps, start, snap_tolerance=snap_tolerance)
     fps = float(fps)
     root_name = _prim_name(name or take.source.name.split(".")[0])
     layer = Sdf.Layer.CreateAnonymous(f"{root_name}.usda")
@@ -223,11 +274,13 @@ def write_live_link_take(
     start: float = 0.0,
     name: str | None = None,
     snap_tolerance: float = 0.0,
+    whole_frames: bool = False,
     force: bool = False,
 ) -> Path:
     """Write ``take`` as a USD layer at ``out`` (.usda/.usdc/.usd), atomically (``force``: see
     :func:`save_layer_atomic`). Returns the path written."""
-    layer = live_link_take_layer(take, fps=fps, start=start, name=name, snap_tolerance=snap_tolerance)
+    layer = live_link_take_layer(take, fps=fps, start=start, name=name, snap_tolerance=snap_tolerance,
+                                 whole_frames=whole_frames)
     return save_layer_atomic(layer, out, force=force)
 
 
@@ -305,10 +358,13 @@ __all__ = [
     "IMPORTERS",
     "VALID_ATTR",
     "finite_number",
+    "frame_time_codes",
     "is_import_layer",
     "live_link_take_layer",
     "marker_capture_layer",
     "save_layer_atomic",
+    "take_frame_rate",
+    "take_start_frame",
     "take_time_codes",
     "write_live_link_take",
     "write_marker_capture",

@@ -41,6 +41,7 @@ LABELS_SUFFIX = "_labels.usda"
 DEFAULT_SCOPE = "/Correspondences"
 LABEL_TYPE = "RetargetLabel"
 LABELS_KEY = "usdretarget:labelsFor"
+NEW_SHOT_KEY = "usdretarget:newShot"  # label defaults a new-shot root records (usdretarget.usd.new_shot)
 _LABEL_NAME = re.compile(r"^Label_(\d+)$")
 
 
@@ -285,9 +286,13 @@ class LabelEditor:
         return parents.most_common(1)[0][0] if parents else DEFAULT_SCOPE
 
     def _default_target(self, attr: str) -> str:
+        """The ``source`` / ``pose_animation`` the existing labels use (most of them, no tie); without labels,
+        the one ``usdretarget new-shot`` recorded in the shot root's customLayerData ``usdretarget:newShot``."""
         values = Counter(getattr(r, attr) for r in self._composed_labels() if getattr(r, attr))
         if not values:
-            return ""
+            info = self.stage.GetRootLayer().customLayerData.get(NEW_SHOT_KEY)
+            key = {"source": "source", "pose_animation": "poseAnimation"}[attr]
+            return str(info.get(key, "")) if isinstance(info, dict) else ""
         (best, n), *rest = values.most_common()
         if rest and rest[0][1] == n:
             return ""
