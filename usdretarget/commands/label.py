@@ -1,5 +1,8 @@
 """``usdretarget label add|list|remove|import SHOT ...``: author labelled pairs in the shot's labels layer.
 
+``--snap`` (add, import) rounds off-frame times to the nearest frame; ``import`` checks every line and reports
+all bad ones at once (nothing is kept then).
+
 Labels go to ``SHOT_labels.usda`` beside the shot (never into the animator's files); ``usdretarget run`` and
 these commands compose it over the shot (see :mod:`usdretarget.usd.labels`).
 """
@@ -45,6 +48,7 @@ def register(subparsers) -> None:
     a.add_argument("--name", help="label prim name (default Label_NN, the next free number)")
     a.add_argument("--scope", metavar="PRIM", help="parent prim of the labels (default: that of the existing labels, else /Correspondences)")
     a.add_argument("--replace", action="store_true", help="replace a label of the same source frame")
+    a.add_argument("--snap", action="store_true", help="round the times to the nearest frame of their animations")
     a.set_defaults(func=run_add)
 
     ls = sub.add_parser("list", help="list the composed labels of the shot")
@@ -64,6 +68,7 @@ def register(subparsers) -> None:
     im.add_argument("csv", metavar="pairs.csv")
     im.add_argument("--scope", metavar="PRIM", help="parent prim of the labels")
     im.add_argument("--replace", action="store_true", help="replace labels of the same source frames")
+    im.add_argument("--snap", action="store_true", help="round the times to the nearest frame of their animations")
     im.set_defaults(func=run_import)
 
 
@@ -77,7 +82,7 @@ def run_add(args) -> int:
     editor = _editor(args)
     path = editor.add(
         args.source_time, args.pose_time, source=args.source, pose_animation=args.pose_anim, name=args.name,
-        scope=args.scope, replace=args.replace,
+        scope=args.scope, replace=args.replace, snap=args.snap,
     )
     out = editor.save()
     log.info("%s: added %s", out, path)
@@ -121,7 +126,7 @@ def run_remove(args) -> int:
 
 def run_import(args) -> int:
     editor = _editor(args)
-    added = editor.import_csv(args.csv, replace=args.replace, scope=args.scope)
+    added = editor.import_csv(args.csv, replace=args.replace, scope=args.scope, snap=args.snap)
     out = editor.save()
     log.info("%s: imported %d label(s) from %s", out, len(added), args.csv)
     return 0

@@ -185,6 +185,11 @@ def _occluded_markers(prim: Usd.Prim, time: float) -> list[str]:
     return [n for n, v in zip(names, valid) if not v]
 
 
+def _exact_in_text(time: float) -> bool:
+    """True when a ``timecode`` value survives USD's text format, which writes it with six significant digits."""
+    return float(f"{float(time):g}") == float(time)
+
+
 def is_labels_layer(layer: Sdf.Layer) -> bool:
     """True when the layer is stamped as a labels layer written by ``usdretarget label`` (:data:`LABELS_KEY`)."""
     return bool(layer.customLayerData.get(LABELS_KEY))
@@ -299,7 +304,10 @@ class LabelEditor:
         return best
 
     # ---------------------------------------------------------------------------------------------- editing
-    def _check_prim(self, path: str, what: str, time: float, option: str) -> str:
+    def _check_prim(self, path: str, what: str, time: float, option: str, *, snap: bool = False) -> tuple[str, float]:
+        """(prim path, time) of a label's source or pose: the prim checked, the time a frame of its data (with
+        ``snap`` rounded to the nearest frame). Messages use the prim's own words: a marker set's markers, a
+        SkelAnimation source's curves, a pose animation's poses."""
         where = self.shot_path
         if not path:
             raise InputError(f"{where}: no {what} given and none can be inferred from existing labels; pass {option}")
@@ -315,21 +323,31 @@ class LabelEditor:
             prim.IsA(UsdSkel.Animation) or prim.IsA(UsdGeom.PointBased) or prim.HasAPI("MocapMarkersAPI")
         ):
             log.warning("%s: source %s is neither a marker set nor a SkelAnimation", where, path)
+        words = "poses" if what == "pose animation" else ("curves" if prim.IsA(UsdSkel.Animation) else "markers")
         flag = prim.GetAttribute("retarget:valid")
         if what == "source" and flag and flag.HasAuthoredValue() and flag.Get(time) is False:
-            raise InputError(f"{where}: {path} has no data at frame {time:g} (retarget:valid is false: tracking "
-                             "was lost); label another frame")
+            raise InputError(f"{where}: {path} has no data at frame {time:g} (no {words}: retarget:valid is false, "
+                             "tracking was lost); label another frame")
         samples = _sample_times(prim)
         if what == "pose animation" and not samples.size:
             raise InputError(f"{where}: {path} has no time-sampled blendShapeWeights: no poses to label ({option})")
         if samples.size:
-            if not (samples[0] - 1e-6 <= time <= samples[-1] + 1e-6):
+            if not (samples[0] - 0.5 <= time <= samples[-1] + 0.5) or \
+                    (not snap and not (samples[0] - 1e-6 <= time <= samples[-1] + 1e-6)):
                 raise InputError(
-                    f"{where}: time {time:g} is outside {path}'s animation (time codes {samples[0]:g}..{samples[-1]:g})"
+                    f"{where}: {what} time {time:g} is outside {path}'s animation ({words} at time codes "
+                    f"{samples[0]:g}..{samples[-1]:g})"
                 )
-            nearest = samples[np.argmin(np.abs(samples - time))]
+            nearest = float(samples[np.argmin(np.abs(samples - time))])
             if abs(nearest - time) > 1e-6:
-                raise InputError(f"{where}: time {time:g} is not a frame of {path} (nearest {nearest:g})")
+                if not snap:
+                    raise InputError(f"{where}: {what} time {time:g} is not a frame of {path} (nearest "
+                                     f"{nearest:g}); --snap rounds times to the nearest frame")
+                log.info("%s: %s time %g snapped to frame %g of %s", where, what, time, nearest, path)
+                time = nearest
+        if not _exact_in_text(time):
+            raise InputError(f"{where}: {what} time {time:g}: USD's text format keeps six significant digits of a "
+                             "timecode, so this time would not survive a save; use time codes below 1,000,000")
         if what == "source":
             hidden = _occluded_markers(prim, time)
             if hidden:
@@ -337,7 +355,7 @@ class LabelEditor:
                     f"{where}: frame {time:g} of {path} has occluded markers {', '.join(hidden[:10])}"
                     f"{' ...' if len(hidden) > 10 else ''}; label a frame where every marker is seen"
                 )
-        return str(sdf_path)
+        return str(sdf_path), float(time)
 
     def _check_scope(self, scope: str) -> None:
         """InputError unless ``scope`` is an absolute prim path whose prim (if any) is a Scope or typeless prim
@@ -373,13 +391,15 @@ class LabelEditor:
         name: str | None = None,
         scope: str | None = None,
         replace: bool = False,
+        snap: bool = False,
     ) -> str:
-        """Add one label; returns its prim path. Unknown prims, times outside the animation, a name in use or
-        a second label of the same source frame (without ``replace``) -> InputError."""
-        source = self._check_prim(source or self._default_target("source"), "source", float(source_time), "--source")
-        pose = self._check_prim(
-            pose_animation or self._default_target("pose_animation"), "pose animation", float(pose_time), "--pose-anim"
-        )
+        """Add one label; returns its prim path. Unknown prims, times outside the animation or (without ``snap``,
+        which rounds them to the nearest frame) between its frames, a name in use or a second label of the same
+        source frame (without ``replace``) -> InputError."""
+        source, source_time = self._check_prim(source or self._default_target("source"), "source",
+                                               float(source_time), "--source", snap=snap)
+        pose, pose_time = self._check_prim(pose_animation or self._default_target("pose_animation"),
+                                           "pose animation", float(pose_time), "--pose-anim", snap=snap)
         existing = self._composed_labels()
         clash = [r for r in existing if r.source == source and abs(r.source_time - float(source_time)) < 1e-6]
         same = [r for r in clash if r.pose_animation == pose and abs(r.pose_time - float(pose_time)) < 1e-6]
@@ -479,9 +499,11 @@ class LabelEditor:
             done.append(r.path)
         return done
 
-    def import_csv(self, csv_path: str | Path, *, replace: bool = False, scope: str | None = None) -> list[str]:
+    def import_csv(self, csv_path: str | Path, *, replace: bool = False, scope: str | None = None,
+                   snap: bool = False) -> list[str]:
         """Add every pair of a CSV file (header ``source_time,pose_time`` and optionally ``source``,
-        ``pose_anim``, ``name``). All rows are checked before anything is kept; errors name file and line."""
+        ``pose_anim``, ``name``). All rows are checked before anything is kept; one InputError names every bad
+        line (file and line each). ``snap`` rounds the times to the nearest frame."""
         csv_path = Path(csv_path)
         try:
             text = csv_path.read_text(encoding="utf-8-sig")
@@ -512,31 +534,42 @@ class LabelEditor:
         added: list[str] = []
         seen: dict[tuple[str, float], tuple[int, str, float]] = {}
         before = {r.path for r in self._composed_labels()}
-        try:
-            for lineno, row in enumerate(rows[1:], start=2):
-                if len(row) != len(header):
-                    raise InputError(f"{csv_path}: line {lineno}: {len(row)} fields, expected {len(header)}")
-                rec = {h: c.strip() for h, c in zip(header, row)}
-                try:
-                    st, pt = float(rec["source_time"]), float(rec["pose_time"])
-                except ValueError:
-                    raise InputError(f"{csv_path}: line {lineno}: source_time and pose_time must be numbers") from None
-                if not (np.isfinite(st) and np.isfinite(pt)):
-                    raise InputError(f"{csv_path}: line {lineno}: times must be finite")
-                if self._import_conflict(csv_path, lineno, rec, st, pt, seen):
-                    continue  # the same pair twice in the file: kept once
-                try:
-                    path = self.add(st, pt, source=rec.get("source") or None,
-                                    pose_animation=rec.get("pose_anim") or None, name=rec.get("name") or None,
-                                    scope=scope, replace=replace)
-                except InputError as exc:
-                    raise InputError(f"{csv_path}: line {lineno}: {exc}") from None
-                if path not in added and path not in before:
-                    added.append(path)
-        except InputError:
+        errors: list[str] = []
+        for lineno, row in enumerate(rows[1:], start=2):
+            try:
+                path = self._import_row(csv_path, lineno, header, row, seen, scope=scope, replace=replace, snap=snap)
+            except InputError as exc:
+                message = str(exc)
+                errors.append(message if message.startswith(f"{csv_path}:") else f"{csv_path}: line {lineno}: {message}")
+                continue
+            if path is not None and path not in added and path not in before:
+                added.append(path)
+        if errors:
             self.layer.TransferContent(snapshot)
-            raise
+            self.changed = False
+            count = f"{len(errors)} bad line(s), nothing imported:\n  " if len(errors) > 1 else ""
+            raise InputError(count + "\n  ".join(errors))
         return added
+
+    def _import_row(self, csv_path: Path, lineno: int, header: list[str], row: list[str], seen: dict, *,
+                    scope, replace: bool, snap: bool) -> str | None:
+        """Add the label of one CSV row (its prim path; None for a row repeating an earlier one)."""
+        if len(row) != len(header):
+            raise InputError(f"{len(row)} fields, expected {len(header)}")
+        rec = {h: c.strip() for h, c in zip(header, row)}
+        try:
+            st, pt = float(rec["source_time"]), float(rec["pose_time"])
+        except ValueError:
+            raise InputError("source_time and pose_time must be numbers") from None
+        if not (np.isfinite(st) and np.isfinite(pt)):
+            raise InputError("times must be finite")
+        if self._import_conflict(csv_path, lineno, rec, st, pt, seen):
+            return None  # the same pair twice in the file: kept once
+        try:
+            return self.add(st, pt, source=rec.get("source") or None, pose_animation=rec.get("pose_anim") or None,
+                            name=rec.get("name") or None, scope=scope, replace=replace, snap=snap)
+        except InputError as exc:
+            raise InputError(f"{csv_path}: line {lineno}: {exc}") from None
 
     def _import_conflict(self, csv_path: Path, lineno: int, rec: dict, st: float, pt: float, seen: dict) -> bool:
         """Two rows of one file labelling the same source frame with different poses -> InputError naming both
