@@ -85,12 +85,18 @@ def _parse_body(path: Path, header: list[str], body, cols: list[int], frame_col,
 
 
 def _rate_from_times(path: Path, body, times: np.ndarray) -> float:
-    """Capture rate (Hz) from the median step of the time column; times must increase."""
+    """Capture rate (Hz) from the time column (times must increase): the median step; when every step is within
+    1 % of it, the whole span over the frame count (so times printed with few decimals still give the rate), and a
+    rate within 1e-5 of a whole number is that number (24, not 23.99999)."""
     steps = np.diff(times)
     if not np.all(np.isfinite(steps)) or np.any(steps <= 0):
         lineno = body[int(np.argmax(~(np.isfinite(steps) & (steps > 0)))) + 1][0]
         raise InputError(f"{path}: line {lineno}: times must increase")
-    return float(1.0 / np.median(steps))
+    step = float(np.median(steps))
+    if np.all(np.abs(steps - step) <= 0.01 * step):
+        step = float(times[-1] - times[0]) / steps.size
+    rate = 1.0 / step
+    return float(round(rate)) if abs(rate - round(rate)) <= 1e-5 * rate else rate
 
 
 def read_marker_csv(path: str | Path, *, units: str, rate: float | None = None) -> MarkerCapture:
