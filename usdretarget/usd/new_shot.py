@@ -9,7 +9,7 @@
     correspondences.usda   /Correspondences: the unlabelled ranges (Capture, Previous[_N], Poses); labels come later
                            (``usdretarget label``, into shot_labels.usda)
     library.usda           /Library/Poses and /Library/Previous[_N]: the pose library and previous animations, by
-                           reference (only when given)
+                           reference (only when given), keeping their files' time codes (pose 3 at 3)
     character.usda         the rig's root prim by reference (its own path kept); a SkelAnimation for a rig without
                            one (the rig file is never edited)
     capture.usda           the capture as the importers write it (import-llf: whole frames at the take's rate, the
@@ -173,9 +173,10 @@ def resolve_character(spec: str) -> Character:
     return Character(path, str(skel.GetPath().GetPrefixes()[0]), anim, mpu, up, (str(skel.GetPath()), names))
 
 
-def resolve_animation_file(spec: str, option: str) -> tuple[Path, str]:
-    """(file, SkelAnimation path) of ``ANIM.usd[:PRIM]`` for ``--poses`` / ``--previous``: a SkelAnimation with
-    time-sampled blendShapeWeights; without PRIM the file's only such animation (none or several -> InputError)."""
+def resolve_animation_file(spec: str, option: str) -> tuple[Path, str, float]:
+    """(file, SkelAnimation path, the file's timeCodesPerSecond) of ``ANIM.usd[:PRIM]`` for ``--poses`` /
+    ``--previous``: a SkelAnimation with time-sampled blendShapeWeights; without PRIM the file's only such
+    animation (none or several -> InputError)."""
     path, prim_path = split_prim_spec(spec, option)
     stage = _open_stage(path, f"{option} file")
     if prim_path is not None:
@@ -187,13 +188,13 @@ def resolve_animation_file(spec: str, option: str) -> tuple[Path, str]:
                              f"({option})")
         if not _has_samples(prim):
             raise InputError(f"{path}: {prim_path} has no time-sampled blendShapeWeights ({option} needs poses)")
-        return path, prim_path
+        return path, prim_path, float(stage.GetTimeCodesPerSecond())
     found = [p for p in _skel_animations(stage) if _has_samples(p)]
     if len(found) != 1:
         listed = ", ".join(str(p.GetPath()) for p in found) or "none"
         raise InputError(f"{path}: {len(found)} SkelAnimations with time-sampled blendShapeWeights ({listed}); "
                          f"name one: {option} {path}:/Path")
-    return path, str(found[0].GetPath())
+    return path, str(found[0].GetPath()), float(stage.GetTimeCodesPerSecond())
 
 
 # ------------------------------------------------------------------------------------------------ capture
@@ -297,9 +298,12 @@ def _write_library(tmp: Path, final: Path, poses, previous, shot: ShotSettings) 
     entries = ([(POSES_PATH, poses)] if poses else []) + [
         (f"{LIBRARY}/Previous" + ("" if len(previous) == 1 else f"_{k + 1}"), p) for k, p in enumerate(previous)
     ]
-    for prim_path, (file, anim) in entries:
+    for prim_path, (file, anim, tcps) in entries:
+        # poses keep the time codes of their file (pose 3 at 3) whatever the shot's rate: the layer offset's scale
+        # cancels the timeCodesPerSecond retiming USD applies to a reference
         authoring.define_prim(stage, prim_path, "SkelAnimation")
-        authoring.add_reference(stage, prim_path, _rel(file, final), anim)
+        stage.GetPrimAtPath(prim_path).GetReferences().AddReference(
+            Sdf.Reference(_rel(file, final), Sdf.Path(anim), Sdf.LayerOffset(0.0, tcps / shot.fps)))
     authoring.save_layer(stage)
     return [p for p, _ in entries[1 if poses else 0:]]
 
