@@ -270,7 +270,7 @@ class ShotSettings:
 
 
 def _rel(target: Path, folder: Path) -> str:
-    rel = os.path.relpath(target.resolve(), folder.resolve())
+    rel = os.path.relpath(os.path.abspath(target), os.path.abspath(folder))
     return rel if rel.startswith("..") else f"./{rel}"
 
 
@@ -430,6 +430,9 @@ def build_new_shot(out_dir: str | Path, *, capture: str | Path, character: str, 
         if not any(p.name == "library.usda" for p in written) and (out / "library.usda").exists():
             (out / "library.usda").unlink()  # an older shot's library is no longer composed
         os.replace(tmp / "shot.usda", out / "shot.usda")
+        if (out / "shot_labels.usda").exists():
+            log.warning("%s: labels of the shot that was replaced are kept; remove the file if they no longer "
+                        "apply", out / "shot_labels.usda")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     from usdretarget.usd.output import reload_cached
