@@ -1,6 +1,6 @@
 """The ``usdretarget`` command line: parses global options, dispatches to ``usdretarget.commands.*``.
 
-Exit codes: 0 success, 1 failure or differences found, 2 bad input (``InputError``: the message names the
+Exit codes: 0 success, 1 failure or differences found (or the reader of stdout closed it early), 2 bad input (``InputError``: the message names the
 file, prim, attribute or frame at fault).
 """
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 
 from usdretarget.errors import InputError
@@ -61,13 +62,28 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's final flush
+        return code
     except InputError as exc:
         log.error("%s", exc)
         return 2
     except KeyboardInterrupt:
         log.error("interrupted")
         return 1
+    except BrokenPipeError:
+        _silence_stdout()
+        return 1
+
+
+def _silence_stdout() -> None:
+    """The reader of stdout went away (``usdretarget nodes | head -1``): point stdout at the null device so the
+    interpreter's final flush does not fail again, and exit quietly (status 1, as Python does on a closed pipe)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass  # stdout is not a file descriptor (e.g. captured): nothing left to flush there
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -475,21 +475,39 @@ def read_retargeted(shot: RealShot, output: str | Path | None = None) -> np.ndar
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m usdretarget.realdata OUT_DIR [--take S07-001] [--labels 20] [--frames 300] [--hard]``."""
+    """``python -m usdretarget.realdata OUT_DIR [--facedata DIR] [--take S07-001] [--labels 20] [--frames 300]
+    [--hard]``; exit 2 (no traceback) when the facedata folder or a take is missing."""
     import argparse
 
-    parser = argparse.ArgumentParser(prog="python -m usdretarget.realdata", description=__doc__.split("\n")[0])
-    parser.add_argument("out_dir")
-    parser.add_argument("--take", default="S07-001", help="test take (default S07-001)")
+    from usdretarget.errors import InputError
+
+    parser = argparse.ArgumentParser(
+        prog="python -m usdretarget.realdata",
+        description=(
+            "Write a complete USD shot from the recorded face data (Live Link Face takes with their ARKit curves): "
+            "virtual markers on the ICT face driven by a take's curves, the MakeHuman head as the character with "
+            "its ARKit shapes, labelled pairs from a range-of-motion take and the graph. Run it with "
+            "`usdretarget run OUT_DIR/shot.usda`."
+        ),
+    )
+    parser.add_argument("out_dir", metavar="OUT_DIR", help="folder for the shot's layers (created)")
+    parser.add_argument("--facedata", metavar="DIR",
+                        help="the face data folder (the one holding MANIFEST.md; default: $USDRETARGET_FACEDATA, "
+                             "else ../shared/facedata beside the source tree)")
+    parser.add_argument("--take", default="S07-001", help="take to retarget (default S07-001)")
     parser.add_argument("--labels", type=int, default=20, help="labelled pairs (default 20)")
     parser.add_argument("--frames", type=int, default=300, help="performance frames (default 300; 0: the whole take)")
-    parser.add_argument("--draw", type=int, default=0, help="random draw of the benchmark protocol (default 0)")
+    parser.add_argument("--draw", type=int, default=0, help="random draw of labelled frames (default 0)")
     parser.add_argument("--hard", action="store_true", help="6 rigid markers, head motion and occlusion bursts")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     hard = dict(n_rigid=6, head_rotation_deg=4.0, head_translation_m=0.02, occlusion_rate_hz=0.3) if args.hard else {}
-    shot = build_real_shot(args.out_dir, test_take=args.take, n_labels=args.labels, draw=args.draw,
-                           performance=slice(0, args.frames or None), **hard)
+    try:
+        shot = build_real_shot(args.out_dir, facedata=args.facedata, test_take=args.take, n_labels=args.labels,
+                               draw=args.draw, performance=slice(0, args.frames or None), **hard)
+    except InputError as exc:
+        log.error("%s", exc)
+        return 2
     log.info("wrote %s: run it with `usdretarget run %s`", shot.shot, shot.shot)
     return 0
 

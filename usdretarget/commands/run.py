@@ -1,7 +1,8 @@
-"""``usdretarget run SHOT.usda [--graph PATH] [--out DIR]``: evaluate the shot's retarget graph."""
+"""``usdretarget run SHOT.usda [--graph PATH] [--out DIR] [--dry-run] [--json]``: evaluate the shot's retarget graph."""
 
 from __future__ import annotations
 
+import json
 import logging
 import sys
 
@@ -32,11 +33,18 @@ def register(subparsers) -> None:
         description=(
             "Read the RetargetGraph of SHOT, validate it (types, connections, required inputs, cycles, versions: "
             "exit code 2 and nothing written on any problem), evaluate it and write <shot>_retargeted.usda (a root "
-            "layer sublayering the generated <shot>_retarget.usdc over the shot). User layers are never modified."
+            "layer sublayering the generated <shot>_retarget.usdc over the shot). User layers are never modified. "
+            "The shot's override layer (<shot>_overrides.usda, written by usdretarget graph set/new) is composed "
+            "over it."
         ),
     )
     p.add_argument("shot", metavar="SHOT.usda", help="the shot's root layer")
     add_run_options(p)
+    p.add_argument("--dry-run", action="store_true",
+                   help="check everything a run checks (layers, relationships and their targets, graph, inputs, "
+                        "labels, files in the way) and print the plan: each node read, reused or computed, and "
+                        "the files a run would write; writes nothing")
+    p.add_argument("--json", action="store_true", help="print the summary (or the plan) as JSON")
     p.set_defaults(func=run)
 
 
@@ -46,8 +54,15 @@ def execute(shot, args) -> int:
     from usdretarget.graph.runner import run_shot
     from usdretarget.progress import progress_enabled
 
+    labels = False if getattr(args, "no_labels", False) else getattr(args, "labels", None)
+    if getattr(args, "dry_run", False):
+        from usdretarget.graph.plan import plan_shot
+
+        plan = plan_shot(shot, graph=getattr(args, "graph", None), out_dir=getattr(args, "out", None),
+                         labels=labels, force=bool(getattr(args, "force", False)))
+        _print(plan, args)
+        return 0
     try:
-        labels = False if getattr(args, "no_labels", False) else getattr(args, "labels", None)
         summary = run_shot(shot, graph=getattr(args, "graph", None), out_dir=getattr(args, "out", None),
                            progress=not getattr(args, "no_progress", False) and progress_enabled(), labels=labels,
                            wait=getattr(args, "wait", 0.0) or 0.0,
@@ -55,8 +70,16 @@ def execute(shot, args) -> int:
     except ExecutionError as exc:
         log.error("%s", exc)
         return 1
-    print(summary.text(), file=sys.stdout)
+    _print(summary, args)
     return 0
+
+
+def _print(summary, args) -> None:
+    if getattr(args, "json", False):
+        json.dump(summary.as_dict(), sys.stdout, indent=2, default=str)
+        sys.stdout.write("\n")
+    else:
+        print(summary.text(), file=sys.stdout)
 
 
 def run(args) -> int:

@@ -131,6 +131,16 @@ def validate_graph(graph: nx.DiGraph, registry: NodeRegistry) -> nx.DiGraph:
     return graph
 
 
+def graph_problems(graph: nx.DiGraph, registry: NodeRegistry) -> list[str]:
+    """Every problem :func:`validate_graph` finds in ``graph`` (empty when it is valid), without raising; for
+    ``usdretarget check``, which reports them among its other issues."""
+    try:
+        validate_graph(graph, registry)
+    except GraphError as exc:
+        return list(exc.problems)
+    return []
+
+
 def _bind_type(path: str, data: dict, registry: NodeRegistry) -> list[str]:
     """Set ``cls``/``node`` of a raw node from its ``node:type``; problems of the type and version."""
     type_name = data.get("type_name")

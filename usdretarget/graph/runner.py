@@ -46,6 +46,9 @@ class RunSummary:
             if key in self.info:
                 lines.append(f"{label:<11} {self.info[key]}")
         lines.append(f"time        {self.seconds:.2f} s")
+        slowest = self.slowest()
+        if slowest:
+            lines.append("slowest     " + ", ".join(f"{p.rsplit('/', 1)[-1]} {t:.2f} s" for p, t in slowest))
         outputs = [_shown(p) for p in (self.root, self.generated) if p is not None] + [
             _shown(p) for p in self.info.get("files", [])]
         if outputs:
@@ -53,6 +56,23 @@ class RunSummary:
         if self.info.get("written"):
             lines.append("written     " + "\n            ".join(self.info["written"]))
         return "\n".join(lines)
+
+
+    def slowest(self, n: int = 3) -> list[tuple[str, float]]:
+        """The ``n`` nodes that computed longest: [(prim path, seconds)], slowest first."""
+        return sorted(self.result.seconds.items(), key=lambda kv: (-kv[1], kv[0]))[:n]
+
+    def as_dict(self) -> dict:
+        """The summary as plain JSON data (numbers as numbers, seconds per node in evaluation order)."""
+        counts: dict[str, int] = {}
+        for s in self.result.status.values():
+            counts[s] = counts.get(s, 0) + 1
+        nodes = [{"path": p, "status": st, "seconds": self.result.seconds.get(p, 0.0)}
+                 for p, st in self.result.status.items()]
+        info = {k: v for k, v in self.info.items() if k != "shot_dir"}
+        return {"shot": str(self.shot), "graph": self.graph, "generated": str(self.generated) if self.generated else None,
+                "root": str(self.root) if self.root else None, "seconds": self.seconds, "status": counts,
+                "nodes": nodes, "info": info}
 
 
 def _shown(path) -> str:
@@ -65,7 +85,8 @@ def _shown(path) -> str:
 
 
 def open_shot(shot: str | os.PathLike, graph: str | None = None, *, labels=None):
-    """``(stage, graph_prim_path)``: see :func:`usdretarget.usd.shot.open_shot` (every layer checked first)."""
+    """``(stage, graph_prim_path)``: see :func:`usdretarget.usd.shot.open_shot` (every layer checked first; the
+    labels layer and the shot's override layer composed)."""
     from usdretarget.usd.shot import open_shot as _open
 
     return _open(shot, graph, labels=labels)
@@ -116,7 +137,8 @@ def run_shot(
 
     The run holds a lock on the output folder for the shot (:class:`usdretarget.lock.ShotLock`; ``wait``: seconds
     to wait for another run of it). Every layer of the shot is opened, the graph validated, files nodes write
-    placed in the output folder (:mod:`usdretarget.graph.output_files`) and every input checked before anything
+    placed in the output folder (:mod:`usdretarget.graph.output_files`), relationship targets checked
+    (:mod:`usdretarget.usd.graph_scene`) and every input checked before anything
     computes (InputError, nothing written); a failing node raises ExecutionError. Output layers and model layers
     are written only after the whole graph ran. ``cache``: an in-memory result cache to share between runs in
     one process. ``labels``: see :func:`open_shot`. ``force``: replace files at the names the run generates (the
@@ -127,6 +149,7 @@ def run_shot(
     from usdretarget.graph.output_files import place_output_files, redirect_loaded_models
     from usdretarget.graph.usd_graph import read_graph
     from usdretarget.lock import ShotLock
+    from usdretarget.usd.graph_scene import check_scene
     from usdretarget.usd.model_io import check_model_layer_file
     from usdretarget.usd.output import OutputLayers
 
@@ -138,6 +161,7 @@ def run_shot(
     with ShotLock(folder, shot.stem, wait=wait, command=f"usdretarget run {shot.name}"):
         stage, graph_path = open_shot(shot, graph, labels=labels)
         g = validate_graph(read_graph(stage, graph_path), registry or default_registry())
+        check_scene(stage, g)
         if model_redirects:
             redirect_loaded_models(g, model_redirects)
         for model_path in place_output_files(g, folder, shot.stem).values():

@@ -49,7 +49,8 @@ def _labels_file(shot: Path, labels) -> Path | None:
     return Path(labels)
 
 
-def open_shot(shot: str | os.PathLike, graph: str | None = None, *, labels=None) -> tuple[Usd.Stage, str]:
+def open_shot(shot: str | os.PathLike, graph: str | None = None, *, labels=None,
+              overrides: bool = True) -> tuple[Usd.Stage, str]:
     """``(stage, graph_prim_path)`` for a shot and an optional ``graph`` (a prim path, or a .usd file that holds
     the graph; the file is added to the session layer so its relationships resolve against the shot).
 
@@ -59,9 +60,12 @@ def open_shot(shot: str | os.PathLike, graph: str | None = None, *, labels=None)
 
     ``labels``: the shot's labels layer is composed in the session layer like ``usdretarget label`` does
     (None: ``SHOT_labels.usda`` beside the shot when it exists; a path: that layer; False: none).
+    ``overrides``: compose the shot's override layer ``SHOT_overrides.usda`` (written by ``usdretarget graph
+    set/new``) as the strongest session sublayer (:func:`usdretarget.usd.overrides.add_overrides_layer`).
     """
     from usdretarget.graph.usd_graph import resolve_graph_path
     from usdretarget.usd.labels import open_shot as open_with_labels
+    from usdretarget.usd.overrides import add_overrides_layer, overrides_layer_path
 
     shot = Path(shot)
     root = check_layers(shot, what="shot")[0]
@@ -72,7 +76,12 @@ def open_shot(shot: str | os.PathLike, graph: str | None = None, *, labels=None)
     graph_file = Path(graph) if is_graph_file(graph) else None
     if graph_file is not None:
         check_layers(graph_file, what="graph layer")
+    override_file = overrides_layer_path(shot) if overrides else None
+    if override_file is not None and override_file.is_file():
+        check_layers(override_file, what="override layer")
     stage = open_with_labels(shot, labels=labels)
+    if override_file is not None:
+        add_overrides_layer(stage, shot)
     if graph_file is None:
         return stage, resolve_graph_path(stage, graph)
     layer = Sdf.Layer.FindOrOpen(str(graph_file.resolve()))

@@ -5,7 +5,7 @@ A shot root is a USD file under the folder that
 * no other file under the folder composes (as a sublayer, reference or payload): ``actor.usda``,
   ``character.usda``, ``graph.usda`` of a shot are parts of it, not shots (what usdretarget wrote does not count:
   ``SHOT_retargeted.usda`` sublayers its shot, which stays a shot);
-* is not a layer usdretarget wrote (generated outputs, model layers, labels layers, imported takes);
+* is not a layer usdretarget wrote (generated outputs, model layers, labels and override layers, imported takes);
 * is not a graph file (a layer whose root prims are all ``RetargetGraph`` prims, meant for ``--graph``);
 * composes a ``RetargetGraph`` (unless the batch gives ``--graph``, which supplies one).
 
@@ -42,13 +42,15 @@ def _usd_files(folder: Path) -> list[Path]:
 
 
 def _ours(layer: Sdf.Layer) -> bool:
-    """A layer usdretarget wrote: generated output, model, labels or imported capture layer."""
+    """A layer usdretarget wrote: generated output, model, labels, override or imported capture layer."""
     from usdretarget.usd.capture_layers import is_import_layer
     from usdretarget.usd.labels import is_labels_layer
     from usdretarget.usd.model_io import is_model_layer
     from usdretarget.usd.output import is_generated_layer
+    from usdretarget.usd.overrides import is_overrides_layer
 
-    return is_generated_layer(layer) or is_model_layer(layer) or is_labels_layer(layer) or is_import_layer(layer)
+    return (is_generated_layer(layer) or is_model_layer(layer) or is_labels_layer(layer) or is_import_layer(layer)
+            or is_overrides_layer(layer))
 
 
 def _is_graph_file(layer: Sdf.Layer) -> bool:
