@@ -101,7 +101,7 @@ def test_graph_png_without_matplotlib(shot, tmp_path, monkeypatch, capsys):
         return real(name, *a, **k)
 
     monkeypatch.setattr(builtins, "__import__", no_mpl)
-    assert main(["graph", str(shot), "--png", str(tmp_path / "g.png")]) == 1
+    assert main(["graph", str(shot), "--png", str(tmp_path / "g.png")]) == 2  # bad input: the option needs a missing extra
     assert "needs matplotlib" in capsys.readouterr().err
 
 

@@ -1,25 +1,57 @@
-"""``usdretarget graph SHOT.usda [--graph PATH] [--png FILE]``: show a shot's retarget graph (validated)."""
+"""``usdretarget graph SHOT.usda [--graph PATH] [--png FILE]``: show a shot's retarget graph (validated), and
+change it without hand-written USD:
+
+    usdretarget graph set SHOT.usda Train.maxIter=100 SourceMap.mode=offline
+    usdretarget graph unset SHOT.usda Train.maxIter
+    usdretarget graph show SHOT.usda
+    usdretarget graph new SHOT.usda --family generative
+
+``set``/``unset``/``new`` write only the shot's override layer ``SHOT_overrides.usda`` (and, for ``new``, the graph
+layer ``SHOT_graph.usda``), see :mod:`usdretarget.usd.overrides` and :mod:`usdretarget.usd.graph_settings`.
+"""
 
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 log = logging.getLogger("usdretarget.commands.graph")
+
+ACTIONS = ("set", "unset", "show", "new")
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "graph",
-        help="list (or draw) a shot's retarget graph after validating it",
+        help="list (or draw) a shot's retarget graph; set, unset, show its overrides; replace it (new)",
+        usage="usdretarget graph [set|unset|show|new] SHOT.usda [Node.input[=VALUE] ...] [--family NAME] "
+              "[--graph PATH] [--png FILE]",
         description=(
-            "Read and validate the RetargetGraph of SHOT and list its nodes in evaluation order with their "
-            "types, versions, authored values, relationships and connections. --png draws it (needs matplotlib)."
+            "usdretarget graph SHOT: read and validate the RetargetGraph of SHOT and list its nodes in evaluation "
+            "order with their types, versions, authored values, relationships and connections (--png draws it, "
+            "needs matplotlib). "
+            "graph set SHOT Node.input=VALUE...: write settings into the shot's override layer SHOT_overrides.usda "
+            "(beside the shot, composed over it by run, batch, graph and check); Node is the node prim's name under "
+            "the graph or its full prim path; VALUE is parsed by the input's type (int, double, bool, token, asset; "
+            "arrays as comma lists). graph unset SHOT Node.input...: remove settings. graph show SHOT: what the "
+            "override layer overrides, then the graph. graph new SHOT --family NAME: replace the graph by one of "
+            "that family (generative, sgplvm, paper) reading the same scene prims, written to SHOT_graph.usda and "
+            "selected by the override layer. Bad input exits 2 with nothing written."
         ),
     )
     p.add_argument("shot", metavar="SHOT.usda")
+    p.add_argument("settings", nargs="*", help=argparse_suppress())
     p.add_argument("--graph", metavar="PATH", help="RetargetGraph prim path or a .usda file holding the graph")
     p.add_argument("--png", metavar="FILE", help="also draw the graph into FILE (PNG, needs matplotlib)")
+    p.add_argument("--family", metavar="NAME", help="graph new: the family of the new graph "
+                                                    "(generative, sgplvm or paper)")
     p.set_defaults(func=run)
+
+
+def argparse_suppress():
+    import argparse
+
+    return argparse.SUPPRESS
 
 
 def listing(g) -> str:
@@ -44,17 +76,28 @@ def listing(g) -> str:
     return "\n".join(lines)
 
 
+def figure_size(g) -> tuple[float, float]:
+    """(width, height) in inches for a drawing of ``g``: ~2.3 in per layer of the evaluation order across, ~1.1 in
+    per node of the widest layer down, so labels of big graphs do not overlap (and small ones stay small)."""
+    import networkx as nx
+
+    layers = list(nx.topological_generations(g))
+    widest = max((len(layer) for layer in layers), default=1)
+    return max(6.0, 2.3 * len(layers)), max(3.5, 1.1 * widest + 1.0)
+
+
 def draw_png(g, path: str) -> None:
-    """Draw the graph with matplotlib (layered left to right in evaluation order)."""
+    """Draw the graph with matplotlib (layered left to right in evaluation order); InputError (exit 2) when
+    matplotlib is not installed."""
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        from usdretarget.errors import ExecutionError
+        from usdretarget.errors import InputError
 
-        raise ExecutionError("--png needs matplotlib, which is not installed: pip install 'usdretarget[bench]'") from None
+        raise InputError("--png needs matplotlib, which is not installed: pip install 'usdretarget[bench]'") from None
     import networkx as nx
 
     for layer, nodes in enumerate(nx.topological_generations(g)):
@@ -62,7 +105,7 @@ def draw_png(g, path: str) -> None:
             g.nodes[n]["layer"] = layer
     pos = nx.multipartite_layout(g, subset_key="layer")
     labels = {n: f"{n.rsplit('/', 1)[-1]}\n{g.nodes[n]['cls'].type_name}" for n in g}
-    fig, ax = plt.subplots(figsize=(max(6, 2.2 * (1 + max(g.nodes[n]['layer'] for n in g))), 4.5))
+    fig, ax = plt.subplots(figsize=figure_size(g))
     style = "arc3,rad=0.18"  # curved edges keep layer-skipping connections visible
     nx.draw_networkx_nodes(g, pos, ax=ax, node_color="#cfe3f7", node_size=2600)
     nx.draw_networkx_labels(g, pos, labels=labels, ax=ax, font_size=7)
@@ -72,14 +115,14 @@ def draw_png(g, path: str) -> None:
                    for u, v, d in g.edges(data=True)}
     nx.draw_networkx_edge_labels(g, pos, edge_labels=edge_labels, font_size=6, ax=ax, connectionstyle=style)
     ax.set_title(g.graph.get("path", ""))
+    ax.margins(0.08)  # room for the node circles and labels at the borders
     ax.axis("off")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
-def run(args) -> int:
-    from usdretarget.errors import ExecutionError
+def _show_graph(args) -> int:
     from usdretarget.graph import default_registry, validate_graph
     from usdretarget.graph.runner import open_shot
     from usdretarget.graph.usd_graph import read_graph
@@ -91,10 +134,66 @@ def run(args) -> int:
         if g.number_of_nodes() == 0:
             log.warning("the graph has no nodes; nothing drawn")
             return 0
-        try:
-            draw_png(g, args.png)
-        except ExecutionError as exc:
-            log.error("%s", exc)
-            return 1
+        draw_png(g, args.png)
         log.info("wrote %s", args.png)
+    return 0
+
+
+def _show_overrides(shot: str) -> None:
+    from usdretarget.usd.output import open_layer
+    from usdretarget.usd.overrides import is_overrides_layer, list_overrides, overrides_layer_path
+
+    path = overrides_layer_path(shot)
+    if not path.is_file():
+        print(f"{path.name}: no override layer (usdretarget graph set writes one)")
+        return
+    layer = open_layer(path, what="override layer", fresh=False)
+    if not is_overrides_layer(layer):
+        print(f"{path.name}: not an override layer written by usdretarget graph; not composed")
+        return
+    found = list_overrides(layer)
+    print(f"{path.name}: {len(found)} override{'s' * (len(found) != 1)}")
+    for o in found:
+        print(f"    {o}")
+
+
+def run(args) -> int:
+    from usdretarget.errors import InputError
+
+    action = None
+    if args.shot in ACTIONS and not Path(args.shot).is_file():
+        action = args.shot
+        if not args.settings:
+            raise InputError(f"graph {action}: SHOT.usda is required")
+        args.shot, args.settings = args.settings[0], args.settings[1:]
+    elif args.settings:
+        raise InputError(f"graph: unexpected arguments {' '.join(args.settings)} (did you mean graph set SHOT ...?)")
+    if args.family and action != "new":
+        raise InputError("--family is an option of graph new")
+    if action in (None, "show"):
+        if action == "show":
+            if args.settings:
+                raise InputError(f"graph show: unexpected arguments {' '.join(args.settings)}")
+            _show_overrides(args.shot)
+        return _show_graph(args)
+    from usdretarget.usd import graph_settings
+
+    if action == "set":
+        path, lines = graph_settings.set_inputs(args.shot, args.settings, graph=args.graph)
+        for line in lines:
+            print(f"set {line}")
+        log.info("wrote %s", path)
+    elif action == "unset":
+        path, paths = graph_settings.unset_inputs(args.shot, args.settings, graph=args.graph)
+        for p in paths:
+            print(f"unset {p}")
+        log.info("wrote %s", path)
+    else:
+        if args.settings:
+            raise InputError(f"graph new: unexpected arguments {' '.join(args.settings)}")
+        if not args.family:
+            raise InputError("graph new: --family NAME is required (generative, sgplvm or paper)")
+        done = graph_settings.new_graph(args.shot, args.family, graph=args.graph)
+        print(f"new {done['family']} graph {done['graph']} in {done['file'].name}, selected by {done['overrides'].name}"
+              + (f" (deactivated: {', '.join(done['deactivated'])})" if done["deactivated"] else ""))
     return 0

@@ -12,6 +12,10 @@ usdretarget checks (codes ``usdretarget:*``):
   number of marker names.
 - ``NonFinite`` (error): NaN or inf in a floating-point attribute value (default or any time sample).
 - ``InvalidModel`` (error): a usdretarget model layer that does not read back.
+- ``InvalidGraph`` (error): a ``RetargetGraph`` of the stage (with the shot's labels and override layers composed,
+  as a run composes them) that a run would refuse: what graph validation reports (unknown node types or inputs,
+  type mismatches, dangling connections, missing required inputs, cycles ...) and relationship targets of the
+  wrong kind (:mod:`usdretarget.usd.graph_scene`); one issue per problem, at the prim or input at fault.
 - ``UnreadableLayer`` (error): a sublayer, reference or payload (at any depth) that is missing, truncated or
   not USD; the message names the file and the layer naming it. The stage checks are then skipped (USD would
   compose the stage without that layer, so they would describe another scene).
@@ -191,6 +195,44 @@ def _model_checks(path: str, stage: Usd.Stage) -> list[Issue]:
     return issues
 
 
+def _problem_issue(problem: str) -> Issue:
+    """An InvalidGraph issue from a problem text ``"<prim or property path>: message"``."""
+    where, sep, message = problem.partition(": ")
+    if not sep or not where.startswith("/"):
+        return Issue("error", "usdretarget:InvalidGraph", "/", problem)
+    return Issue("error", "usdretarget:InvalidGraph", where, message)
+
+
+def graph_issues(path: str | os.PathLike) -> list[Issue]:
+    """``InvalidGraph`` issues of every RetargetGraph the file composes, with the shot's labels layer and override
+    layer composed over it as a run does (the same validation as ``run``: graph, then relationship targets; a graph
+    file, whose root prims are all graphs, is meant for ``--graph`` over a shot: its targets are not checked)."""
+    from usdretarget.graph.build import graph_problems
+    from usdretarget.graph.registry import default_registry
+    from usdretarget.graph.usd_graph import find_graphs, read_graph
+    from usdretarget.usd.graph_scene import scene_problems
+    from usdretarget.usd.labels import add_labels_layer
+    from usdretarget.usd.overrides import add_overrides_layer
+
+    stage = open_stage(path, what="USD file")
+    graphs = find_graphs(stage)
+    if not graphs:
+        return []
+    add_labels_layer(stage, path)
+    add_overrides_layer(stage, path)
+    roots = list(stage.GetRootLayer().rootPrims)
+    graph_file = bool(roots) and all(p.typeName == "RetargetGraph" for p in roots)  # for --graph: no scene
+    registry = default_registry()
+    issues = []
+    for graph_path in find_graphs(stage):
+        graph = read_graph(stage, graph_path)
+        problems = graph_problems(graph, registry)
+        if not problems and not graph_file:
+            problems = scene_problems(stage, graph)
+        issues.extend(_problem_issue(p) for p in problems)
+    return sorted(set(issues), key=lambda i: (i.path, i.message))
+
+
 def check_stage(stage: Usd.Stage, *, usd_validators: bool = True, skip: Iterable[str] = ()) -> list[Issue]:
     """Issues of a composed stage: UsdValidation (all registered validators but ``skip``) + our checks."""
     issues = _usd_validation(stage, skip) if usd_validators else []
@@ -223,6 +265,7 @@ def check_file(path: str | os.PathLike, *, usd_validators: bool = True, skip: It
         stage = open_stage(path, what="USD file")
         issues = check_stage(stage, usd_validators=usd_validators, skip=skip)
         issues.extend(_model_checks(path, stage))
+        issues.extend(graph_issues(path))
     except Tf.ErrorException as exc:
         from usdretarget.usd.output import pxr_error_text
 

@@ -52,9 +52,9 @@ def _target_problems(stage: Usd.Stage, type_name: str, port: str, where: str, ta
         for prim in prims:
             try:
                 animation_path(stage, str(prim.GetPath()), where)
-            except InputError as exc:
-                problems.append(f"{exc} (a SkelAnimation, or a Skeleton/SkelRoot bound to one, is needed; "
-                                f"{prim.GetPath()} is a {prim.GetTypeName() or 'typeless prim'})")
+            except InputError:
+                problems.append(f"{where}: {prim.GetPath()} is a {prim.GetTypeName() or 'typeless prim'}, not a "
+                                "SkelAnimation (nor a Skeleton, SkelRoot or skinned mesh bound to one)")
     elif (type_name, port) == ("ReadCorrespondences", "correspondences"):
         if prims and not sum(_labels_under(p) for p in prims):
             problems.append(f"{where}: no {LABEL_TYPE} prim under {', '.join(str(p.GetPath()) for p in prims)} "

@@ -87,7 +87,7 @@ def add_overrides_layer(stage: Usd.Stage, shot_path: str | os.PathLike) -> Path 
         log.warning("%s: not an override layer written by usdretarget graph; not composed", path)
         return None
     stage.GetSessionLayer().subLayerPaths.insert(0, str(path.resolve()))
-    log.info("%s: graph overrides composed over the shot (session sublayer)", path)
+    log.debug("%s: graph overrides composed over the shot (session sublayer)", path)
     return path
 
 
