@@ -76,19 +76,40 @@ def listing(g) -> str:
     return "\n".join(lines)
 
 
+#: Layout of ``--png`` in inches: distance between evaluation layers (across) and between nodes of a layer (down),
+#: the margin around the nodes, and the widest picture (a landscape page); a wider graph is scaled down to it.
+_DX, _DY, _PAD, _PAGE_WIDTH = 1.7, 1.0, 1.0, 16.0
+
+
+def _layout(g) -> tuple[dict, float]:
+    """({node: (x, y)} in inches of the unscaled picture, scale <= 1 that fits it on the page)."""
+    import networkx as nx
+
+    pos = {}
+    layers = list(nx.topological_generations(g))
+    for i, layer in enumerate(layers):
+        for j, n in enumerate(sorted(layer)):
+            g.nodes[n]["layer"] = i
+            pos[n] = (_PAD + i * _DX, -(j - (len(layer) - 1) / 2) * _DY)
+    width = 2 * _PAD + (len(layers) - 1) * _DX
+    return pos, min(1.0, _PAGE_WIDTH / width)
+
+
 def figure_size(g) -> tuple[float, float]:
-    """(width, height) in inches for a drawing of ``g``: ~2.3 in per layer of the evaluation order across, ~1.1 in
-    per node of the widest layer down, so labels of big graphs do not overlap (and small ones stay small)."""
+    """(width, height) in inches of the ``--png`` picture of ``g``: one column per layer of the evaluation order,
+    one row per node of the widest layer, scaled down to fit a landscape page (at most 16 in wide)."""
     import networkx as nx
 
     layers = list(nx.topological_generations(g))
     widest = max((len(layer) for layer in layers), default=1)
-    return max(6.0, 2.3 * len(layers)), max(3.5, 1.1 * widest + 1.0)
+    width = 2 * _PAD + (max(len(layers), 1) - 1) * _DX
+    scale = min(1.0, _PAGE_WIDTH / width)
+    return round(max(width, 6.0) * scale, 2), round(max((widest + 1.6) * _DY, 3.5) * scale, 2)
 
 
 def draw_png(g, path: str) -> None:
-    """Draw the graph with matplotlib (layered left to right in evaluation order); InputError (exit 2) when
-    matplotlib is not installed."""
+    """Draw the graph with matplotlib (layered left to right in evaluation order, sized by
+    :func:`figure_size`); InputError (exit 2) when matplotlib is not installed."""
     try:
         import matplotlib
 
@@ -100,24 +121,34 @@ def draw_png(g, path: str) -> None:
         raise InputError("--png needs matplotlib, which is not installed: pip install 'usdretarget[bench]'") from None
     import networkx as nx
 
-    for layer, nodes in enumerate(nx.topological_generations(g)):
-        for n in nodes:
-            g.nodes[n]["layer"] = layer
-    pos = nx.multipartite_layout(g, subset_key="layer")
+    pos, scale = _layout(g)
+    width, height = figure_size(g)
+    fig = plt.figure(figsize=(width, height))
+    ax = fig.add_axes((0, 0, 1, 0.92))
+    xs = [x for x, _ in pos.values()]
+    cx = (min(xs) + max(xs)) / 2
+    ax.set_xlim(cx - width / scale / 2, cx + width / scale / 2)
+    ax.set_ylim(-0.92 * height / scale / 2, 0.92 * height / scale / 2)
+    node_size = (0.62 * _DY * 72 * scale) ** 2  # points^2: circles 0.62 of the row distance across
+    font = 7 * scale
     labels = {n: f"{n.rsplit('/', 1)[-1]}\n{g.nodes[n]['cls'].type_name}" for n in g}
-    fig, ax = plt.subplots(figsize=figure_size(g))
-    style = "arc3,rad=0.18"  # curved edges keep layer-skipping connections visible
-    nx.draw_networkx_nodes(g, pos, ax=ax, node_color="#cfe3f7", node_size=2600)
-    nx.draw_networkx_labels(g, pos, labels=labels, ax=ax, font_size=7)
-    nx.draw_networkx_edges(g, pos, ax=ax, arrowsize=14, edge_color="#555555", node_size=2600,
-                           connectionstyle=style)
-    edge_labels = {(u, v): ", ".join(a if a == b else f"{a}->{b}" for a, b in d["ports"])
-                   for u, v, d in g.edges(data=True)}
-    nx.draw_networkx_edge_labels(g, pos, edge_labels=edge_labels, font_size=6, ax=ax, connectionstyle=style)
-    ax.set_title(g.graph.get("path", ""))
-    ax.margins(0.08)  # room for the node circles and labels at the borders
+    nx.draw_networkx_nodes(g, pos, ax=ax, node_color="#cfe3f7", node_size=node_size)
+    nx.draw_networkx_labels(g, pos, labels=labels, ax=ax, font_size=font)
+    by_style: dict[str, list] = {}
+    for u, v in g.edges:
+        span = g.nodes[v]["layer"] - g.nodes[u]["layer"]
+        # a layer-skipping edge bows out by about 0.7 of a row, clear of the nodes between and inside the page
+        rad = 0.15 if span <= 1 else round(1.5 * _DY / (span * _DX), 3)
+        by_style.setdefault(f"arc3,rad={rad}", []).append((u, v))
+    for style, edges in by_style.items():
+        nx.draw_networkx_edges(g, pos, edgelist=edges, ax=ax, arrowsize=12 * scale, edge_color="#555555",
+                               node_size=node_size, connectionstyle=style)
+        edge_labels = {(u, v): ", ".join(a if a == b else f"{a}->{b}" for a, b in g.edges[u, v]["ports"])
+                       for u, v in edges}
+        nx.draw_networkx_edge_labels(g, pos, edge_labels=edge_labels, font_size=6 * scale, ax=ax,
+                                     connectionstyle=style)
+    fig.suptitle(g.graph.get("path", ""), fontsize=10 * scale)
     ax.axis("off")
-    fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
