@@ -209,3 +209,13 @@ def test_new_bad_input_exit_2_nothing_written(shot, capsys):
     assert main(["graph", "new", str(shot), "--family", "generative"]) == 2
     assert "is not a graph layer written by usdretarget graph new" in capsys.readouterr().err
     assert files(shot.parent) == before
+
+
+def test_graph_deactivated_by_new_is_refused_by_name(shot, capsys):
+    assert main(["graph", "new", str(shot), "--family", "generative"]) == 0
+    before = files(shot.parent)
+    assert main(["run", str(shot), "--graph", "/Graph"]) == 2
+    assert "/Graph: the graph prim is deactivated" in capsys.readouterr().err
+    assert main(["run", str(shot), "--graph", str(shot.parent / "graph.usda")]) == 2
+    assert "by the shot's override layer" in capsys.readouterr().err
+    assert files(shot.parent) == before

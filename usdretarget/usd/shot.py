@@ -83,10 +83,21 @@ def open_shot(shot: str | os.PathLike, graph: str | None = None, *, labels=None,
     if override_file is not None:
         add_overrides_layer(stage, shot)
     if graph_file is None:
-        return stage, resolve_graph_path(stage, graph)
+        return stage, _active(stage, resolve_graph_path(stage, graph))
     layer = Sdf.Layer.FindOrOpen(str(graph_file.resolve()))
     stage.GetSessionLayer().subLayerPaths.append(str(graph_file.resolve()))
-    return stage, _graph_prim_of_file(layer, graph_file)
+    return stage, _active(stage, _graph_prim_of_file(layer, graph_file))
+
+
+def _active(stage: Usd.Stage, graph_path: str) -> str:
+    """``graph_path``, or InputError when the prim is deactivated (e.g. by ``usdretarget graph new``)."""
+    prim = stage.GetPrimAtPath(graph_path)
+    if prim and not prim.IsActive():
+        raise InputError(f"{graph_path}: the graph prim is deactivated (active = false"
+                         + (", by the shot's override layer, see usdretarget graph show" if any(
+                             spec.layer.customLayerData.get("usdretarget:overridesFor") for spec in prim.GetPrimStack()
+                             if spec.HasInfo("active")) else "") + ")")
+    return graph_path
 
 
 def generated_prim_problem(stage: Usd.Stage, prim_path: str) -> str | None:
