@@ -219,3 +219,11 @@ def test_graph_deactivated_by_new_is_refused_by_name(shot, capsys):
     assert main(["run", str(shot), "--graph", str(shot.parent / "graph.usda")]) == 2
     assert "by the shot's override layer" in capsys.readouterr().err
     assert files(shot.parent) == before
+
+
+def test_batch_composes_the_overrides(shot, tmp_path):
+    assert main(["graph", "set", str(shot), "Train.modelPath=./other_model.usdc"]) == 0
+    assert main(["-q", "batch", str(shot.parent), "--workers", "1", "--no-progress",
+                 "--out-root", str(tmp_path / "out")]) == 0
+    written = sorted(p.name for p in (tmp_path / "out").rglob("*.usdc"))
+    assert "shot_other_model.usdc" in written and "shot_model.usdc" not in written

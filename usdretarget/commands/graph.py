@@ -12,6 +12,7 @@ layer ``SHOT_graph.usda``), see :mod:`usdretarget.usd.overrides` and :mod:`usdre
 
 from __future__ import annotations
 
+import argparse
 import logging
 from pathlib import Path
 
@@ -40,18 +41,12 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("shot", metavar="SHOT.usda")
-    p.add_argument("settings", nargs="*", help=argparse_suppress())
+    p.add_argument("settings", nargs="*", help=argparse.SUPPRESS)  # after set/unset: SHOT and the settings
     p.add_argument("--graph", metavar="PATH", help="RetargetGraph prim path or a .usda file holding the graph")
     p.add_argument("--png", metavar="FILE", help="also draw the graph into FILE (PNG, needs matplotlib)")
     p.add_argument("--family", metavar="NAME", help="graph new: the family of the new graph "
                                                     "(generative, sgplvm or paper)")
     p.set_defaults(func=run)
-
-
-def argparse_suppress():
-    import argparse
-
-    return argparse.SUPPRESS
 
 
 def listing(g) -> str:
