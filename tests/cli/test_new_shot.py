@@ -113,7 +113,7 @@ def test_sample_markers_three_commands(tmp_path, sample):
 
 
 @pytest.mark.parametrize("family,train", [("sgplvm", "TrainSGPLVM"), ("paper", "TrainSGPLVM")])
-def test_families(tmp_path, sample, family, train):
+def test_families(tmp_path, sample, family, train, capsys):
     out = tmp_path / family
     assert _new_shot(out, sample["markers"], sample["character"], "--units", "cm", "--family", family,
                      "--poses", f"{sample['character']}:/Library/Poses") == 0
@@ -124,6 +124,11 @@ def test_families(tmp_path, sample, family, train):
     assert not stage.GetPrimAtPath("/Graph/Stabilize")
     conn = stage.GetPrimAtPath("/Graph/SourceMap").GetAttribute("inputs:markers").GetConnections()
     assert [str(c) for c in conn] == ["/Graph/ReadMarkers.outputs:markers"]
+    # check validates the graph as a run would: a new shot has no labels yet, and says so; labelled, it is clean
+    assert main(["check", str(out / "shot.usda")]) == 1
+    assert "no RetargetLabel prim under /Correspondences" in capsys.readouterr().out
+    assert main(["label", "import", str(out / "shot.usda"),
+                 str(_pairs(tmp_path / "pairs.csv", LABEL_TIMES, range(1, len(LABEL_TIMES) + 1)))]) == 0
     assert main(["check", str(out / "shot.usda")]) == 0
 
 
