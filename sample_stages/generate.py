@@ -7,12 +7,16 @@ Deterministic: the same code writes byte-identical files (a test checks the comm
 Layers (root first)::
 
     shot.usda             24 fps, cm, Y up; sublayers the four below
-    graph.usda            /Graph  (RetargetGraph with one RetargetNode per step)
+    graph.usda            /Graph  (RetargetGraph of the generative family, Retargeter()'s default; one
+                          RetargetNode per step)
     correspondences.usda  /Correspondences  (16 RetargetLabel pairs, 2 RetargetUnlabeledSource ranges)
     actor.usda            /Actor/Markers  (26 markers, 200 frames, head motion, occlusions)
     character.usda        /Character (SkelRoot: mesh with 12 blend shapes, SkelAnimation with a jawRotate
                           control in degrees), /Library/Poses (pose library), /Library/PreviousShot (existing
                           animation)
+
+Not sublayered: ``paper_graph.usda`` (/PaperGraph, every step of the paper's shared GPLVM), run with
+``usdretarget run shot.usda --graph paper_graph.usda``.
 """
 
 from __future__ import annotations
@@ -38,9 +42,9 @@ GRAPH_PATH = "/Graph"
 MARKERS_PATH = "/Actor/Markers"
 CHARACTER_ANIM = "/Character/Anim"
 MODEL_FILE = "shot_model.usdc"
-GENERATIVE_GRAPH_FILE = "generative_graph.usda"
-GENERATIVE_GRAPH_PATH = "/GenerativeGraph"
-GENERATIVE_MODEL_FILE = "shot_generative_model.usdc"
+PAPER_GRAPH_FILE = "paper_graph.usda"
+PAPER_GRAPH_PATH = "/PaperGraph"
+PAPER_MODEL_FILE = "shot_paper_model.usdc"
 
 
 def default_dir() -> Path:
@@ -202,10 +206,13 @@ def write_correspondences(folder: Path) -> None:
 
 
 def write_graph(folder: Path) -> None:
-    from usdretarget_nodes.graphs import author_default_graph
+    """``graph.usda`` (/Graph, sublayered into the shot): the generative family, ``Retargeter()``'s default."""
+    from usdretarget_nodes.generative import author_generative_graph
 
-    stage = _new_layer(folder / "graph.usda", "The retarget graph of the shot: one RetargetNode per step.")
-    author_default_graph(
+    stage = _new_layer(folder / "graph.usda",
+                       "The retarget graph of the shot (the generative family, Retargeter()'s default model): "
+                       "one RetargetNode per step.")
+    author_generative_graph(
         stage, GRAPH_PATH, markers=MARKERS_PATH, correspondences="/Correspondences", character=CHARACTER_ANIM,
         extra_parameters=(face.JAW_PARAMETER,), model_path=f"./{MODEL_FILE}",
     )
@@ -213,21 +220,22 @@ def write_graph(folder: Path) -> None:
     authoring.save_layer(stage)
 
 
-def write_generative_graph(folder: Path) -> None:
-    """``generative_graph.usda``: the same shot through the generative family (``Retargeter()``'s default).
+def write_paper_graph(folder: Path) -> None:
+    """``paper_graph.usda`` (/PaperGraph): every step of the paper (read, stabilise, normalise, LLE prior,
+    manifold alignment, shared-GPLVM training, source map, target map, write).
 
-    It is not sublayered into the shot; run it with ``usdretarget run shot.usda --graph generative_graph.usda``
+    It is not sublayered into the shot; run it with ``usdretarget run shot.usda --graph paper_graph.usda``
     (the file is composed over the shot, so its relationships resolve against the shot's prims)."""
-    from usdretarget_nodes.generative import author_generative_graph
+    from usdretarget_nodes.graphs import author_default_graph
 
-    stage = _new_layer(folder / GENERATIVE_GRAPH_FILE,
-                       "The generative-family retarget graph of the shot (Retargeter()'s default model): "
-                       "usdretarget run shot.usda --graph generative_graph.usda")
-    author_generative_graph(
-        stage, GENERATIVE_GRAPH_PATH, markers=MARKERS_PATH, correspondences="/Correspondences",
-        character=CHARACTER_ANIM, extra_parameters=(face.JAW_PARAMETER,), model_path=f"./{GENERATIVE_MODEL_FILE}",
+    stage = _new_layer(folder / PAPER_GRAPH_FILE,
+                       "The paper's retarget graph of the shot (shared GPLVM, every step of the paper): "
+                       "usdretarget run shot.usda --graph paper_graph.usda")
+    author_default_graph(
+        stage, PAPER_GRAPH_PATH, markers=MARKERS_PATH, correspondences="/Correspondences", character=CHARACTER_ANIM,
+        extra_parameters=(face.JAW_PARAMETER,), model_path=f"./{PAPER_MODEL_FILE}",
     )
-    authoring.set_default_prim(stage, GENERATIVE_GRAPH_PATH)
+    authoring.set_default_prim(stage, PAPER_GRAPH_PATH)
     authoring.save_layer(stage)
 
 
@@ -251,7 +259,7 @@ def generate(folder: str | Path | None = None) -> Path:
     write_character(folder)
     write_correspondences(folder)
     write_graph(folder)
-    write_generative_graph(folder)
+    write_paper_graph(folder)
     return write_shot(folder)
 
 

@@ -1,5 +1,6 @@
-"""End to end: build the sample shot, run its graph through the CLI, compare with the golden layer, check the
-user layers are untouched, and deform the character with UsdSkel and with numpy at three times."""
+"""End to end: build the sample shot, run its graph (the generative default, what ``usdretarget demo`` runs)
+through the CLI, compare with the golden layer, check the user layers are untouched, and deform the character
+with UsdSkel and with numpy at three times. The paper graph (``paper_graph.usda``) keeps its own golden layer."""
 
 import hashlib
 import os
@@ -11,8 +12,11 @@ from pxr import Sdf, Usd, UsdSkel, Vt
 
 from usdretarget.cli import main
 
-GOLDEN = Path(__file__).resolve().parents[1] / "golden" / "demo" / "shot_retarget.usda"
-USER_LAYERS = ("shot.usda", "graph.usda", "correspondences.usda", "actor.usda", "character.usda")
+GOLDEN_DIR = Path(__file__).resolve().parents[1] / "golden"
+GOLDEN = GOLDEN_DIR / "demo" / "shot_retarget.usda"
+PAPER_GOLDEN = GOLDEN_DIR / "paper" / "shot_retarget.usda"
+USER_LAYERS = ("shot.usda", "graph.usda", "paper_graph.usda", "correspondences.usda", "actor.usda",
+               "character.usda")
 
 
 def sha(path: Path) -> str:
@@ -30,6 +34,18 @@ def ran(tmp_path_factory):
     return folder, shot, before, code
 
 
+@pytest.fixture(scope="module")
+def ran_paper(tmp_path_factory):
+    """The sample shot through its paper graph: ``run shot.usda --graph paper_graph.usda``."""
+    from usdretarget.sample_stages.generate import PAPER_GRAPH_FILE, generate
+
+    folder = tmp_path_factory.mktemp("e2e_paper") / "shot"
+    shot = generate(folder)
+    code = main(["-q", "run", str(shot), "--no-progress", "--graph", str(folder / PAPER_GRAPH_FILE)])
+    assert code == 0
+    return folder
+
+
 def test_cli_exit_code_and_outputs(ran):
     folder, shot, _before, code = ran
     assert code == 0
@@ -37,6 +53,9 @@ def test_cli_exit_code_and_outputs(ran):
     root = Sdf.Layer.FindOrOpen(str(folder / "shot_retargeted.usda"))
     assert list(root.subLayerPaths) == ["./shot_retarget.usdc", "./shot.usda"]
     assert root.customLayerData["usdretarget:graph"] == "/Graph"
+    # the shot's own graph is the generative family, Retargeter()'s default
+    model = Sdf.Layer.FindOrOpen(str(folder / "shot_model.usdc"))
+    assert model is not None and "FitLinearMap" in model.ExportToString()
 
 
 def test_user_layers_byte_identical(ran):
@@ -44,23 +63,34 @@ def test_user_layers_byte_identical(ran):
     assert {n: sha(folder / n) for n in USER_LAYERS} == before
 
 
-def test_generated_layer_matches_golden(ran):
+def _check_golden(generated_path: Path, golden: Path) -> None:
     from usdretarget.usd.diff import diff_layers
 
-    folder = ran[0]
-    generated = Sdf.Layer.OpenAsAnonymous(str(folder / "shot_retarget.usdc"))
+    generated = Sdf.Layer.OpenAsAnonymous(str(generated_path))
     if os.environ.get("UPDATE_BASELINES"):
-        GOLDEN.parent.mkdir(parents=True, exist_ok=True)
+        golden.parent.mkdir(parents=True, exist_ok=True)
         text = generated.ExportToString()
-        GOLDEN.write_text(text)
-        pytest.skip(f"UPDATE_BASELINES set: wrote {GOLDEN}")
-    assert GOLDEN.is_file(), f"{GOLDEN} missing: run with UPDATE_BASELINES=1 and commit it"
+        golden.write_text(text)
+        pytest.skip(f"UPDATE_BASELINES set: wrote {golden}")
+    assert golden.is_file(), f"{golden} missing: run with UPDATE_BASELINES=1 and commit it"
     # tolerances: 1e-3 in weights (0..1), degrees (0..30) and cm, plus 1e-6 relative: runs here reproduce the
     # golden to 1e-9; the margin absorbs BLAS rounding on other CPUs, and any change of behaviour exceeds it
     # (regenerate with UPDATE_BASELINES=1 after a deliberate change, and say so in the commit)
-    diffs = diff_layers(generated, Sdf.Layer.FindOrOpen(str(GOLDEN)), rtol=1e-6, atol=1e-3,
+    diffs = diff_layers(generated, Sdf.Layer.FindOrOpen(str(golden)), rtol=1e-6, atol=1e-3,
                         ignore_keys=("usdretarget:*",))
     assert not diffs, "\n".join(str(d) for d in diffs[:20])
+
+
+def test_generated_layer_matches_golden(ran):
+    _check_golden(ran[0] / "shot_retarget.usdc", GOLDEN)
+
+
+def test_paper_graph_layer_matches_its_golden(ran_paper):
+    root = Sdf.Layer.FindOrOpen(str(ran_paper / "shot_retargeted.usda"))
+    assert root.customLayerData["usdretarget:graph"] == "/PaperGraph"
+    model = Sdf.Layer.FindOrOpen(str(ran_paper / "shot_paper_model.usdc"))
+    assert model is not None and "TrainSGPLVM" in model.ExportToString()
+    _check_golden(ran_paper / "shot_retarget.usdc", PAPER_GOLDEN)
 
 
 def test_output_has_animation_variance_stddev_and_cleaned_markers(ran):
@@ -117,5 +147,12 @@ def test_usdskel_deformation_matches_numpy_deformer(ran, time):
 
 def test_sample_and_output_pass_usdretarget_check(ran, capsys):
     folder = ran[0]
-    for name in USER_LAYERS + ("shot_retargeted.usda", "shot_retarget.usdc", "shot_model.usdc"):
+    own = [n for n in USER_LAYERS if n != "paper_graph.usda"]  # its model layer is written by its own run
+    for name in own + ["shot_retargeted.usda", "shot_retarget.usdc", "shot_model.usdc"]:
         assert main(["-q", "check", str(folder / name)]) == 0, capsys.readouterr()
+
+
+def test_paper_graph_and_its_output_pass_usdretarget_check(ran_paper, capsys):
+    # (not shot_retargeted.usda: it composes the shot's own /Graph, whose model layer this run did not write)
+    for name in ("paper_graph.usda", "shot_retarget.usdc", "shot_paper_model.usdc"):
+        assert main(["-q", "check", str(ran_paper / name)]) == 0, capsys.readouterr()

@@ -1,5 +1,6 @@
-"""Both sample graphs run from the command line: the paper pipeline (the shot's own /Graph) and the generative
-family (generative_graph.usda, Retargeter()'s default), scored against the sample's known ground truth."""
+"""Both sample graphs run from the command line: the generative family (the shot's own /Graph, Retargeter()'s
+default, what ``usdretarget demo`` runs) and the paper pipeline (paper_graph.usda), scored against the sample's
+known ground truth."""
 
 from pathlib import Path
 
@@ -9,7 +10,7 @@ from pxr import Usd
 
 from usdretarget.cli import main
 from usdretarget.sample_stages import face
-from usdretarget.sample_stages.generate import CHARACTER_ANIM, GENERATIVE_GRAPH_FILE, generate, performance
+from usdretarget.sample_stages.generate import CHARACTER_ANIM, PAPER_GRAPH_FILE, generate, performance
 from usdretarget.usd.rigs import read_parameters
 
 def _run(folder: Path, graph_file: str | None):
@@ -30,7 +31,7 @@ def scores(tmp_path_factory):
     truth = face.character_response(performance()["weights"])
     spread = truth.std(axis=0)
     result = {}
-    for name, graph_file in (("paper", None), ("generative", GENERATIVE_GRAPH_FILE)):
+    for name, graph_file in (("paper", PAPER_GRAPH_FILE), ("generative", None)):
         folder = tmp_path_factory.mktemp(name) / "shot"
         frames, values = _run(folder, graph_file)
         err = (values - truth[frames]) / spread  # each channel relative to its spread (mixed units)

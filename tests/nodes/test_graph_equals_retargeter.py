@@ -9,8 +9,8 @@ from usdretarget import Retargeter
 @pytest.fixture(scope="module")
 def reference(evaluated):
     _shot, _stage, _g, res, _ctx = evaluated
-    t = res.value("/Graph/Correspondences", "training")
-    markers = res.value("/Graph/Stabilize", "markers")
+    t = res.value("/PaperGraph/Correspondences", "training")
+    markers = res.value("/PaperGraph/Stabilize", "markers")
     r = Retargeter(config="sgplvm", latent_dim=8, n_neighbors=8, per_column_x=False, per_column_y=True, n_unlabeled=100,
                    max_iter=250, theta3_max=1e4, prior_weight=1.0, random_state=0)
     r.fit(t.X_l, t.Y_l, t.X_u, t.Y_u, source_names=t.source_names, target_names=t.target_names,
@@ -21,7 +21,7 @@ def reference(evaluated):
 
 def test_training_data_shapes(evaluated):
     res = evaluated[3]
-    t = res.value("/Graph/Correspondences", "training")
+    t = res.value("/PaperGraph/Correspondences", "training")
     assert t.X_l.shape == (16, 78) and t.Y_l.shape == (16, 13)
     assert t.X_u.shape[0] == 200 - 24 and t.Y_u.shape == (150, 13)
     assert t.target_names[-1] == "jawRotate"
@@ -30,7 +30,7 @@ def test_training_data_shapes(evaluated):
 
 def test_model_equals_retargeter_fit(evaluated, reference):
     r, *_ = reference
-    g = evaluated[3].value("/Graph/Train", "model")
+    g = evaluated[3].value("/PaperGraph/Train", "model")
     np.testing.assert_array_equal(g.unlabeled_index_x_, r.unlabeled_index_x_)
     np.testing.assert_array_equal(g.unlabeled_index_y_, r.unlabeled_index_y_)
     np.testing.assert_allclose(g.model_.Z, r.model_.Z, rtol=0, atol=1e-10)
@@ -42,10 +42,10 @@ def test_animation_equals_retargeter_predict(evaluated, reference):
     r, X, O, markers = reference
     res = evaluated[3]
     Y_ref, std_ref = r.predict(X, O, times=markers.seconds, return_std=True)
-    track = res.value("/Graph/TargetMap", "animation")
+    track = res.value("/PaperGraph/TargetMap", "animation")
     assert track.names == tuple(r.normalizer_y_.names)
     np.testing.assert_allclose(track.values, Y_ref, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(res.value("/Graph/TargetMap", "stddev"), std_ref, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(res.value("/PaperGraph/TargetMap", "stddev"), std_ref, rtol=0, atol=1e-10)
     np.testing.assert_array_equal(track.times, markers.times)
 
 
@@ -53,8 +53,8 @@ def test_cleaned_markers_equal_retargeter_map_source(evaluated, reference):
     r, X, O, markers = reference
     res = evaluated[3]
     Z_ref, X_clean = r.map_source(X, O, times=markers.seconds)
-    np.testing.assert_allclose(res.value("/Graph/SourceMap", "latents").Z, Z_ref, rtol=0, atol=1e-10)
-    cleaned = res.value("/Graph/SourceMap", "cleaned")
+    np.testing.assert_allclose(res.value("/PaperGraph/SourceMap", "latents").Z, Z_ref, rtol=0, atol=1e-10)
+    cleaned = res.value("/PaperGraph/SourceMap", "cleaned")
     np.testing.assert_allclose(cleaned.points.reshape(len(X), -1), X_clean, rtol=0, atol=1e-10)
     assert cleaned.valid.all()
 
@@ -65,7 +65,7 @@ def test_complete_pose_node_equals_retargeter(evaluated, reference):
     import usdretarget_nodes as N
 
     r, *_ = reference
-    model = evaluated[3].value("/Graph/Train", "model")
+    model = evaluated[3].value("/PaperGraph/Train", "model")
 
     class Given(Node):
         type_name = "test.GivenModel"
@@ -102,18 +102,20 @@ def test_prior_weight_auto_equals_retargeter(evaluated):
     shot = evaluated[0]
     from pxr import Sdf
 
-    stage = Usd.Stage.Open(str(shot))
+    from usdretarget.usd.shot import open_shot
+
+    stage, graph_path = open_shot(shot, str(shot.parent / "paper_graph.usda"))
     with Usd.EditContext(stage, stage.GetSessionLayer()):  # priorWeight 0 means "auto"; keep the model in memory
-        train = stage.GetPrimAtPath("/Graph/Train")
+        train = stage.GetPrimAtPath("/PaperGraph/Train")
         train.CreateAttribute("inputs:priorWeight", Sdf.ValueTypeNames.Double).Set(0.0)
         train.GetAttribute("inputs:modelPath").Set("")
-    res = evaluate(validate_graph(read_graph(stage), default_registry()), EvalContext(stage=stage),
-                   targets=["/Graph/TargetMap"])
-    t = res.value("/Graph/Correspondences", "training")
-    markers = res.value("/Graph/Stabilize", "markers")
+    res = evaluate(validate_graph(read_graph(stage, graph_path), default_registry()), EvalContext(stage=stage),
+                   targets=["/PaperGraph/TargetMap"])
+    t = res.value("/PaperGraph/Correspondences", "training")
+    markers = res.value("/PaperGraph/Stabilize", "markers")
     r = Retargeter(config="sgplvm", per_column_y=True, prior_weight="auto", max_iter=250, random_state=0).fit(
         t.X_l, t.Y_l, t.X_u, t.Y_u, source_names=t.source_names, target_names=t.target_names,
         labeled_index_x=t.labeled_index_x)
     X, O = markers.flatten()
-    np.testing.assert_allclose(res.value("/Graph/TargetMap", "animation").values,
+    np.testing.assert_allclose(res.value("/PaperGraph/TargetMap", "animation").values,
                                r.predict(X, O, times=markers.seconds), rtol=0, atol=1e-10)
