@@ -17,7 +17,7 @@ def outputs(folder: Path) -> list[str]:
 
 def test_validation_error_exit_2_nothing_written(shot, capsys):
     graph = shot.parent / "graph.usda"
-    graph.write_text(graph.read_text().replace('node:type = "TargetMap"', 'node:type = "NoSuchNode"'))
+    graph.write_text(graph.read_text().replace('node:type = "GenerativeTargetMap"', 'node:type = "NoSuchNode"'))
     assert main(["run", str(shot)]) == 2
     assert "/Graph/TargetMap: unknown node type 'NoSuchNode'" in capsys.readouterr().err
     assert outputs(shot.parent) == []
@@ -25,11 +25,11 @@ def test_validation_error_exit_2_nothing_written(shot, capsys):
 
 def test_type_mismatch_exit_2(shot, capsys):
     graph = shot.parent / "graph.usda"
-    text = graph.read_text().replace("</Graph/Train.outputs:model>", "</Graph/Align.outputs:latents>", 1)
+    text = graph.read_text().replace("</Graph/Train.outputs:model>", "</Graph/MarkerPCA.outputs:markerSpace>", 1)
     graph.write_text(text)
     assert main(["run", str(shot)]) == 2
     err = capsys.readouterr().err
-    assert "/Graph/SourceMap.inputs:model: type mismatch" in err and "Latents" in err
+    assert "/Graph/SourceMap.inputs:model: type mismatch" in err and "MarkerSpace" in err
     assert outputs(shot.parent) == []
 
 
@@ -84,7 +84,7 @@ def test_graph_listing_and_png(shot, tmp_path, capsys):
     png = tmp_path / "graph.png"
     assert main(["graph", str(shot), "--png", str(png)]) == 0
     text = capsys.readouterr().out
-    assert "/Graph/Train  TrainSGPLVM v2" in text
+    assert "/Graph/Train  FitLinearMap v1" in text
     assert "model <- /Graph/Train.outputs:model" in text
     assert "markers -> /Actor/Markers" in text
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -156,14 +156,14 @@ def test_labels_layer_beside_the_shot_is_composed(shot, capsys):
 
 
 def test_node_failure_exit_1_nothing_written(shot, monkeypatch, capsys):
-    import usdretarget_nodes.mapping as mapping
+    import usdretarget_nodes.generative as generative
 
     def boom(self, ctx, model, latents):
         raise RuntimeError("simulated failure")
 
-    monkeypatch.setattr(mapping.TargetMap, "compute", boom)
+    monkeypatch.setattr(generative.GenerativeTargetMap, "compute", boom)
     assert main(["run", str(shot), "--no-progress"]) == 1
-    assert "/Graph/TargetMap (TargetMap) failed: simulated failure" in capsys.readouterr().err
+    assert "/Graph/TargetMap (GenerativeTargetMap) failed: simulated failure" in capsys.readouterr().err
     assert not (shot.parent / "shot_retargeted.usda").exists()
     assert not (shot.parent / "shot_retarget.usdc").exists()
 

@@ -76,14 +76,14 @@ def test_default_cleaned_path_on_a_user_prim_exit_2(shot, capsys):
 
 def test_generated_prim_over_a_user_prim_refused_at_commit(shot, monkeypatch, capsys):
     # a writer that bypasses the input checks still cannot replace a user prim: the commit refuses it
-    import usdretarget_nodes.mapping as mapping
+    import usdretarget_nodes.generative as generative
     from pxr import Sdf
 
     def write(self, ctx, outputs, **inputs):
         Sdf.CreatePrimInLayer(ctx.output.layer, "/Character/Anim").specifier = Sdf.SpecifierDef
         ctx.output.layer.GetPrimAtPath("/Character/Anim").typeName = "Points"
 
-    monkeypatch.setattr(mapping.SourceMap, "write", write)
+    monkeypatch.setattr(generative.GenerativeSourceMap, "write", write)
     before = snapshot(shot.parent)
     assert main(["run", str(shot), "--no-progress"]) == 2
     err = capsys.readouterr().err
@@ -111,7 +111,7 @@ def test_missing_sublayer_exit_2_naming_it(shot, capsys):
 
 
 def test_sublayer_syntax_error_names_file_and_line(shot, capsys):
-    edit(shot.parent / "graph.usda", 'def RetargetNode "Normalize"', 'def RetargetNode "Normalize" {{')
+    edit(shot.parent / "graph.usda", 'def RetargetNode "Standardize"', 'def RetargetNode "Standardize" {{')
     before = snapshot(shot.parent)
     assert main(["run", str(shot), "--no-progress"]) == 2
     err = capsys.readouterr().err
@@ -161,7 +161,7 @@ OVERRIDE = textwrap.dedent("""\
 
         over "Train"
         {
-            int inputs:maxIter = 400
+            token inputs:channelWeighting = "none"    # every channel alike
         }
     }
     """)  # the README's per-shot override example, exactly
@@ -217,7 +217,7 @@ COMPLETE_POSE = """
         token inputs:model.connect = </Graph/Train.outputs:model>
         custom token[] inputs:knownNames = [{names}]
         custom double[] inputs:knownValues = [{values}]
-        uniform token node:type = "CompletePose"
+        uniform token node:type = "GenerativeCompletePose"
         uniform int node:version = 1
         custom token outputs:pose
     }}
@@ -248,12 +248,12 @@ def test_known_names_of_the_character_run(shot):
 
 
 def test_failure_after_training_leaves_no_model_layer(shot, monkeypatch, capsys):
-    import usdretarget_nodes.mapping as mapping
+    import usdretarget_nodes.generative as generative
 
     def boom(self, ctx, model, latents):
         raise RuntimeError("injected")
 
-    monkeypatch.setattr(mapping.TargetMap, "compute", boom)
+    monkeypatch.setattr(generative.GenerativeTargetMap, "compute", boom)
     before = snapshot(shot.parent)
     assert main(["run", str(shot), "--no-progress"]) == 1
     assert snapshot(shot.parent) == before  # no model layer, no output, no temporary file
@@ -286,7 +286,7 @@ def test_load_model_may_read_a_shared_model_outside(shot, tmp_path):
     shutil.copyfile(shot.parent / "shot_model.usdc", shared / "face.usdc")
     graph = shot.parent / "graph.usda"
     text = graph.read_text()
-    start = text.index('    def RetargetNode "Normalize"')
+    start = text.index('    def RetargetNode "Standardize"')
     end = text.index('    def RetargetNode "SourceMap"')
     load = ('    def RetargetNode "Train"\n    {\n        custom asset inputs:modelPath = @../shared_models/face.usdc@\n'
             '        uniform token node:type = "LoadModel"\n        uniform int node:version = 1\n'
@@ -300,8 +300,8 @@ def test_two_shots_sharing_one_graph_file_keep_their_own_models(shot, tmp_path, 
 
     shared = tmp_path / "pipeline"
     shared.mkdir()
-    shutil.move(shot.parent / "graph.usda", shared / "graph.usda")
-    edit(shared / "graph.usda", "@./shot_model.usdc@", "@./model.usdc@")
+    shutil.move(shot.parent / "paper_graph.usda", shared / "graph.usda")  # the paper graph: the GPLVM's model layer
+    edit(shared / "graph.usda", "@./shot_paper_model.usdc@", "@./model.usdc@")
     shots = []
     for name in ("s010", "s020"):
         folder = tmp_path / name
@@ -317,13 +317,13 @@ def test_two_shots_sharing_one_graph_file_keep_their_own_models(shot, tmp_path, 
     from usdretarget.graph.runner import run_shot
 
     first = [run_shot(s) for s in shots]
-    assert [r.result.status["/Graph/Train"] for r in first] == ["computed"] * 3
+    assert [r.result.status["/PaperGraph/Train"] for r in first] == ["computed"] * 3
     models = [s.parent / f"{s.stem}_model.usdc" for s in shots]
     assert all(m.is_file() for m in models) and not (shared / "model.usdc").exists()
     stamps = [m.stat().st_mtime_ns for m in models]
     with caplog.at_level(logging.INFO, logger="usdretarget"):
         second = [run_shot(s) for s in shots]
-    assert [r.result.status["/Graph/Train"] for r in second] == ["loaded"] * 3
+    assert [r.result.status["/PaperGraph/Train"] for r in second] == ["loaded"] * 3
     assert [m.stat().st_mtime_ns for m in models] == stamps
     assert "retraining" not in caplog.text
 
@@ -438,7 +438,7 @@ def test_damaged_file_at_a_generated_name_refused_then_replaced_with_force(shot,
 def test_read_only_model_layer_refused_even_with_force(shot, capsys):
     assert main(["-q", "run", str(shot), "--no-progress"]) == 0
     model = shot.parent / "shot_model.usdc"
-    add_input(shot, "Train", "int inputs:maxIter = 7")  # new inputs: the model must be retrained and replaced
+    add_input(shot, "Train", 'token inputs:channelWeighting = "none"')  # new inputs: the model must be retrained and replaced
     os.chmod(model, 0o444)
     before = snapshot(shot.parent)
     assert main(["run", str(shot), "--no-progress", "--force"]) == 2
