@@ -128,7 +128,7 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
 def test_graph_file_relative_to_the_current_folder(shot, monkeypatch):
     """--graph FILE is resolved where batch runs (workers, a cluster's too, need not share that folder)."""
     monkeypatch.chdir(shot.parent)
-    report = run_batch(["shot.usda"], workers=1, graph="generative_graph.usda")
+    report = run_batch(["shot.usda"], workers=1, graph="paper_graph.usda")
     assert report.exit_code == 0, report.table()
     assert report.shots[0].name == "shot.usda"  # shown relative to the current folder
-    assert (shot.parent / "shot_generative_model.usdc").is_file() and not (shot.parent / "shot_model.usdc").exists()
+    assert (shot.parent / "shot_paper_model.usdc").is_file() and not (shot.parent / "shot_model.usdc").exists()

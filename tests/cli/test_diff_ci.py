@@ -16,11 +16,11 @@ META_KEYS = ["--ignore", "usdretarget:graph", "--ignore", "usdretarget:node*"]
 
 @pytest.fixture(scope="module")
 def two_graphs(tmp_path_factory):
-    """The sample shot run with its graph and with its generative graph: two generated layers."""
+    """The sample shot run with its graph and with its paper graph: two generated layers."""
     shot = copy_sample_shot(tmp_path_factory.mktemp("diffci") / "shot")
     assert main(["-q", "run", str(shot), "--no-progress"]) == 0
     other = shot.parent.parent / "other"
-    assert main(["-q", "run", str(shot), "--graph", str(shot.parent / "generative_graph.usda"),
+    assert main(["-q", "run", str(shot), "--graph", str(shot.parent / "paper_graph.usda"),
                  "--out", str(other), "--no-progress"]) == 0
     blend_shapes = list(Sdf.Layer.FindOrOpen(str(shot.parent / "character.usda"))
                         .GetAttributeAtPath("/Character/Anim.blendShapes").default)

@@ -62,20 +62,20 @@ def test_model_of_an_older_node_version_is_retrained_with_a_message(shot, monkey
     from usdretarget.usd.model_store import NODE_VERSION_KEY
     from usdretarget.usd.output import open_layer
 
-    graph = shot.parent / "graph.usda"
+    graph = shot.parent / "paper_graph.usda"  # the sample's shared-GPLVM graph
     current = f'node:type = "TrainSGPLVM"\n        uniform int node:version = {learn.TrainSGPLVM.version}'
     assert current in graph.read_text()
     graph.write_text(graph.read_text().replace(current, current[:-len(str(learn.TrainSGPLVM.version))] + "1"))
-    first = run_shot(shot)  # a graph written for version 1 runs on the installed node
-    model = shot.parent / "shot_model.usdc"
-    assert first.result.status["/Graph/Train"] == "computed"
+    first = run_shot(shot, graph=str(graph))  # a graph written for version 1 runs on the installed node
+    model = shot.parent / "shot_paper_model.usdc"
+    assert first.result.status["/PaperGraph/Train"] == "computed"
     assert open_layer(model).customLayerData[NODE_VERSION_KEY] == learn.TrainSGPLVM.version
-    assert run_shot(shot).result.status["/Graph/Train"] == "loaded"
+    assert run_shot(shot, graph=str(graph)).result.status["/PaperGraph/Train"] == "loaded"
     # a newer installed TrainSGPLVM: the graph authoring node:version = 1 still runs, the stored model is retrained
     monkeypatch.setattr(learn.TrainSGPLVM, "version", learn.TrainSGPLVM.version + 1)
     with caplog.at_level(logging.INFO, logger="usdretarget"):
-        again = run_shot(shot)
-    assert again.result.status["/Graph/Train"] == "computed"
+        again = run_shot(shot, graph=str(graph))
+    assert again.result.status["/PaperGraph/Train"] == "computed"
     assert f"made by TrainSGPLVM version {learn.TrainSGPLVM.version - 1}" in caplog.text
     assert f"installed: version {learn.TrainSGPLVM.version}" in caplog.text
     assert open_layer(model).customLayerData[NODE_VERSION_KEY] == learn.TrainSGPLVM.version
@@ -86,26 +86,27 @@ def test_model_without_a_recorded_node_version_is_retrained_with_a_message(shot,
     from usdretarget.graph.runner import run_shot
     from usdretarget.usd.model_io import load_retargeter, save_retargeter
 
-    run_shot(shot)
-    model = shot.parent / "shot_model.usdc"
+    graph = shot.parent / "paper_graph.usda"  # the sample's shared-GPLVM graph
+    run_shot(shot, graph=str(graph))
+    model = shot.parent / "shot_paper_model.usdc"
     r = load_retargeter(model)
     save_retargeter(model, r, input_hash="0" * 64, meters_per_unit=1.0)  # as an older usdretarget wrote it
     with caplog.at_level(logging.INFO, logger="usdretarget"):
-        again = run_shot(shot)
-    assert again.result.status["/Graph/Train"] == "computed"
+        again = run_shot(shot, graph=str(graph))
+    assert again.result.status["/PaperGraph/Train"] == "computed"
     assert "did not record the node version" in caplog.text
 
 
 def test_authored_version_newer_than_installed_is_refused(shot):
     from usdretarget.graph.runner import run_shot
 
-    graph = shot.parent / "graph.usda"
+    graph = shot.parent / "paper_graph.usda"  # the sample's shared-GPLVM graph
     text, n = re.subn(r'(node:type = "TrainSGPLVM"\n        uniform int node:version = )\d+', r"\g<1>99",
                       graph.read_text())
     assert n == 1
     graph.write_text(text)
-    with pytest.raises(InputError, match="/Graph/Train: node:version 99 of TrainSGPLVM is newer"):
-        run_shot(shot)
+    with pytest.raises(InputError, match="/PaperGraph/Train: node:version 99 of TrainSGPLVM is newer"):
+        run_shot(shot, graph=str(graph))
 
 
 # ----------------------------------------------------------------------------------- item 7: checks

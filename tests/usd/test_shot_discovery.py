@@ -13,7 +13,7 @@ from usdretarget.usd.shot_discovery import find_shots
 
 def test_sample_shot_folder_is_one_shot_before_and_after_a_run(tmp_path):
     shot = copy_sample_shot(tmp_path / "shot")
-    # actor/character/correspondences/graph are composed by shot.usda; generative_graph.usda is a graph file
+    # actor/character/correspondences/graph are composed by shot.usda; paper_graph.usda is a graph file
     assert find_shots(tmp_path) == [shot.resolve()]
     run_shot(shot)
     labels = shot.parent / "shot_labels.usda"
