@@ -176,8 +176,9 @@ class FitLinearMap(Node):
         fixed = {} if noise < 0 else {"noise": float(noise), "tau": float(tau)}
         try:
             rel, F, cw = channel_weights(tg.Yn_all, str(channelWeighting))
-            lmap, scores = fit_map(ms.X_l, tg.Yn_l, ms.pca, pm.prior, pm.lower, pm.upper, features=F,
-                                   channel_weights=cw, **fixed)
+            with ctx.bar(None if fixed else tg.Yn_l.shape[0], "fitting") as bar:  # leave-one-out: one per label
+                lmap, scores = fit_map(ms.X_l, tg.Yn_l, ms.pca, pm.prior, pm.lower, pm.upper, features=F,
+                                       channel_weights=cw, progress=bar, **fixed)
         except ValueError as exc:
             raise InputError(f"{self.prim_path}: {exc}") from None
         gen = assemble_generative(standardizer=tg.standardizer, prior=pm.prior, lower=pm.lower, upper=pm.upper,
@@ -226,14 +227,14 @@ class GenerativeSourceMap(Node):
         model = check_model(model, "generative", self.prim_path)
         X, O = source_columns(model, markers, self.prim_path)
         sigma = float(model.temporal_sigma) if temporalSigma < 0 else float(temporalSigma)
-        with ctx.bar(markers.n_frames, "mapping") as bar:
+        with ctx.bar(markers.n_frames, "mapping") as bar:  # frames solved (offline: then smoother iterations)
             try:
                 if not O.any():
                     raise ValueError("nothing is observed in the shot")
-                res = map_source(model.model_, X, O, times_s=markers.seconds, mode=str(mode), temporal_sigma=sigma)
+                res = map_source(model.model_, X, O, times_s=markers.seconds, mode=str(mode), temporal_sigma=sigma,
+                                 progress=bar)
             except ValueError as exc:
                 raise InputError(f"{self.prim_path}: {exc}") from None
-            bar.update(markers.n_frames)
         lat = GenerativeLatents(res.Z, markers.times.copy(), markers.seconds.copy(), res.weights)
         return {"latents": lat, "cleaned": cleaned_markers(markers, model.source_names_, res.X)}
 

@@ -92,15 +92,15 @@ class SourceMap(Node):
         model = check_model(model, "sgplvm", self.prim_path)
         X, O = source_columns(model, markers, self.prim_path)
         nx, mpu = model.normalizer_x_, stage_mpu(ctx, markers)
-        with ctx.bar(markers.n_frames, "mapping") as bar:
+        with ctx.bar(markers.n_frames, "mapping") as bar:  # frames (offline: smoother iterations)
             try:
                 sigma_c, sigma_t = resolve_noise(nx, model.model_, None if sigmaC < 0 else float(sigmaC) * mpu,
                                                  None if sigmaT < 0 else float(sigmaT) * mpu)
                 res = map_source(model.model_, *source_frames(nx, X, O), times_s=markers.seconds, mode=str(mode),
-                                 sigma_c=sigma_c, sigma_t=sigma_t, frame_rate=float(markers.time_codes_per_second))
+                                 sigma_c=sigma_c, sigma_t=sigma_t, frame_rate=float(markers.time_codes_per_second),
+                                 progress=bar)
             except ValueError as exc:
                 raise InputError(f"{self.prim_path}: {exc}") from None
-            bar.update(markers.n_frames)
         cleaned = cleaned_markers(markers, nx.names, nx.inverse_transform(res.X))
         return {"latents": FrameLatents(res.Z, markers.times.copy(), markers.seconds.copy()), "cleaned": cleaned}
 

@@ -23,7 +23,8 @@ class Progress:
     """``with Progress(total, "training") as bar: bar.update()`` — redraws at most 10 times a second.
 
     With ``enabled=False`` (the default off a terminal) every method is a no-op, so callers never branch.
-    ``total`` may be None for open-ended work (a counter is shown).
+    ``total`` may be None for open-ended work (a counter is shown).  A bar is also the ``progress(done, total)``
+    callback the model's slow steps take: ``est.fit(..., progress=bar)``, ``est.map_source(X, progress=bar)``.
     """
 
     def __init__(self, total: int | None, desc: str = "", *, enabled: bool | None = None,
@@ -49,6 +50,12 @@ class Progress:
         if now - self._last >= 0.1 or (self.total is not None and self.n >= self.total):
             self._last = now
             self._draw(now)
+
+    def __call__(self, done: int, total: int | None = None) -> None:
+        """Set the count to ``done`` (and the total to ``total`` when given): the model's progress callback."""
+        if total is not None:
+            self.total = int(total)
+        self.update(int(done) - self.n)
 
     def _draw(self, now: float) -> None:
         self._drawn = self.n

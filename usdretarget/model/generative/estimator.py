@@ -99,11 +99,12 @@ class GenerativeEstimator(RetargetEstimator):
 
     # ---- fitting -----------------------------------------------------------------------------------------------
     def fit(self, X_l, Y_l, X_unlabeled=None, Y_unlabeled=None, *, source_names=None, target_names=None,
-            labeled_index_x=None, labeled_index_y=None, callback=None):
+            labeled_index_x=None, labeled_index_y=None, callback=None, progress=None):
         """Train on labelled pairs X_l (l, dx), Y_l (l, dy) (scene units, complete) and every unlabelled source
         frame (X_unlabeled (m0, dx)) and target pose (Y_unlabeled (n0, dy)) given; rows named by labeled_index_x /
         _y (the labelled frames inside the unlabelled data) are left out of them.  callback is a GPLVM training
-        hook (not called)."""
+        hook (not called).  progress: optional ``progress(done, total)``, called after each leave-one-out pair of
+        the (σ², τ) selection, the slow part (e.g. a ``usdretarget.progress.Progress`` bar); it only observes."""
         s = self._settings()
         X_l = check_matrix(X_l, "X_l")
         Y_l = check_matrix(Y_l, "Y_l")
@@ -116,7 +117,7 @@ class GenerativeEstimator(RetargetEstimator):
         Y_u, iy = drop_rows(Y_u, labeled_index_y, "labeled_index_y")
         gen = GenerativeRetargeter(frame_rate=float(s["frame_rate"]),
                                    **{g: s[k] for k, g in GENERATIVE_PARAMS.items() if g is not None})
-        return self._set_state(gen.fit(X_l, Y_l, X_u, Y_u), source_names, target_names, ix, iy)
+        return self._set_state(gen.fit(X_l, Y_l, X_u, Y_u, progress=progress), source_names, target_names, ix, iy)
 
     def _set_state(self, gen, source_names, target_names, ix, iy):
         st = gen.standardizer_
@@ -142,18 +143,20 @@ class GenerativeEstimator(RetargetEstimator):
         return cls(**params)._set_state(gen, source_names, target_names, unlabeled_index_x, unlabeled_index_y)
 
     # ---- mapping -----------------------------------------------------------------------------------------------
-    def map_source(self, X, observed=None, times=None) -> MappedSource:
+    def map_source(self, X, observed=None, times=None, *, progress=None) -> MappedSource:
         """Bounded MAP poses of a shot: X (T, dx) scene units in temporal order (NaN where unobserved), observed
         (T, dx) bool or None (= ~isnan(X)), times (T,) seconds or None.  Returns a MappedSource: Z the
         standardised poses, X_clean = W Z + b (observed markers denoised, missing ones filled), weights the
-        precision each marker coordinate had in the solve."""
+        precision each marker coordinate had in the solve.  progress: optional ``progress(done, total)`` (see
+        ``generative.map_source``; it only observes)."""
         self._check_fitted()
         s = self._settings()
         X, O = check_frames(X, observed, self.n_features_in_)
         if not O.any():
             raise ValueError("observed: nothing is observed in the shot (no active source column has a value)")
         t = self._check_times(times, X.shape[0], s["frame_rate"])
-        r = map_source(self.model_, X, O, times_s=t, mode=s["mode"], temporal_sigma=float(s["temporal_sigma"]))
+        r = map_source(self.model_, X, O, times_s=t, mode=s["mode"], temporal_sigma=float(s["temporal_sigma"]),
+                       progress=progress)
         return MappedSource(Z=r.Z, X_clean=r.X, weights=r.weights)
 
     def map_target(self, Z, return_var: bool = False, return_std: bool = False, *, observed=None):

@@ -71,13 +71,16 @@ def fit_linear_map(X_l: np.ndarray, Yn_l: np.ndarray, pca: MarkerPCA, *, noise: 
 
 
 def loo_select(X_l: np.ndarray, Yn_l: np.ndarray, pca: MarkerPCA, prior: PosePrior, lo, hi, *,
-               noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, channel_weights=None, features=None):
+               noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, channel_weights=None, features=None,
+               progress=None):
     """Choose (σ², τ) by leave-one-out over the labelled pairs.
 
     For every grid point and left-out pair i, the map is fitted on the other pairs and pose i is predicted by the
     bounded MAP solve from its markers; the score is the mean squared standardised error.  ``noise_grid`` is
     relative to the largest mocap principal variance; channel_weights (d,) weight each channel's squared error
-    (None: equal, i.e. standardised units).  Returns (noise, tau, scores (len(noise), len(tau))).
+    (None: equal, i.e. standardised units).  progress: optional ``progress(done, total)`` called after each
+    left-out pair (done = pairs scored so far, total = l); it only observes.  Returns (noise, tau, scores
+    (len(noise), len(tau))).
     """
     l, d = Yn_l.shape
     if l < 3:
@@ -106,6 +109,8 @@ def loo_select(X_l: np.ndarray, Yn_l: np.ndarray, pca: MarkerPCA, prior: PosePri
         err = np.mean(sq if channel_weights is None else sq * channel_weights, axis=1)
         for (a, b), e in zip(combos, err):
             scores[a, b] += e / l
+        if progress is not None:
+            progress(i + 1, l)
     a, b = np.unravel_index(np.argmin(scores), scores.shape)
     if a in (0, noises.size - 1) or b in (0, taus.size - 1):
         log.debug("leave-one-out optimum on the edge of the grid (noise index %d, tau index %d)", a, b)
@@ -114,16 +119,20 @@ def loo_select(X_l: np.ndarray, Yn_l: np.ndarray, pca: MarkerPCA, prior: PosePri
 
 def fit_map(X_l, Yn_l, pca: MarkerPCA, prior: PosePrior, lo, hi, *, features=None, channel_weights=None,
             noise: float | None = None, tau: float | None = None, noise_grid=DEFAULT_NOISE_GRID,
-            tau_grid=DEFAULT_TAU_GRID):
+            tau_grid=DEFAULT_TAU_GRID, progress=None):
     """(σ², τ) by ``loo_select`` unless both are given, then ``fit_linear_map``: returns (LinearMap, loo scores or
-    None).  features / channel_weights from ``init.channel_weights``; noise in scene units²."""
+    None).  features / channel_weights from ``init.channel_weights``; noise in scene units².  progress: optional
+    ``progress(done, total)`` over the leave-one-out pairs (see ``loo_select``; one call (1, 1) when σ², τ are
+    given)."""
     if (noise is None) != (tau is None):
         raise ValueError("noise and tau must be given together (or both left None to select them)")
     if noise is None:
         noise, tau, scores = loo_select(X_l, Yn_l, pca, prior, lo, hi, noise_grid=noise_grid, tau_grid=tau_grid,
-                                        channel_weights=channel_weights, features=features)
+                                        channel_weights=channel_weights, features=features, progress=progress)
     else:
         noise, tau, scores = float(noise), float(tau), None
     lmap = fit_linear_map(X_l, Yn_l, pca, noise=noise, tau=tau, features=features)
+    if progress is not None and scores is None:
+        progress(1, 1)
     log.debug("generative fit: l=%d, %d PCs, noise=%.3g, tau=%.3g", X_l.shape[0], pca.variances.size, noise, tau)
     return lmap, scores

@@ -70,11 +70,12 @@ class GenerativeRetargeter:
         self.channel_weighting = channel_weighting
         self.hidden = hidden
 
-    def fit(self, X_l, Y_l, X_unlabeled=None, Y_unlabeled=None) -> "GenerativeRetargeter":
+    def fit(self, X_l, Y_l, X_unlabeled=None, Y_unlabeled=None, *, progress=None) -> "GenerativeRetargeter":
         """X_l (l, dx) labelled mocap frames, Y_l (l, dy) their poses; X_unlabeled (m, dx) more mocap frames
         (shape the map's prior); Y_unlabeled (n, dy) more character poses (shape the pose prior and ranges).
         Chains the steps: standardize_targets → fit_pose_prior / pose_bounds → marker_pca → channel_weights →
-        fit_map (loo_select → fit_linear_map)."""
+        fit_map (loo_select → fit_linear_map).  progress: optional ``progress(done, total)`` over the
+        leave-one-out pairs (observes only; see ``fit_map``)."""
         X_l = check_matrix(X_l, "X_l", min_rows=2)
         Y_l = check_matrix(Y_l, "Y_l", min_rows=2)
         check_same_rows(X_l, Y_l, "X_l", "Y_l")
@@ -97,7 +98,8 @@ class GenerativeRetargeter:
         self.relevance_, F, cw = channel_weights(Yn_all, self.channel_weighting)
         self.map_, self.loo_scores_ = fit_map(X_l, Yn_l, self.pca_, self.prior_, self.lower_, self.upper_,
                                               features=F, channel_weights=cw, noise=self.noise, tau=self.tau,
-                                              noise_grid=self.noise_grid, tau_grid=self.tau_grid)
+                                              noise_grid=self.noise_grid, tau_grid=self.tau_grid,
+                                              progress=progress)
         self.noise_, self.tau_ = self.map_.noise, self.map_.tau
         return self
 

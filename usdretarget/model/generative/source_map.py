@@ -42,6 +42,7 @@ __all__ = [
 ]
 
 GENERATIVE_MODES = MODES  # the same three names as the shared GPLVM's, meaning the same for a user
+SMOOTH_MAX_ITER = 500  # iteration cap of the offline smoother's L-BFGS-B
 
 
 @dataclass
@@ -93,16 +94,21 @@ def _frame_groups(X, observed, weights, lmap: LinearMap, prior: PosePrior):
 
 
 def solve_frames(X: np.ndarray, observed: np.ndarray | None, lmap: LinearMap, prior: PosePrior, lo, hi, *,
-                 weights: np.ndarray | None = None) -> np.ndarray:
+                 weights: np.ndarray | None = None, progress=None) -> np.ndarray:
     """Bounded MAP pose of every frame: X (T, dx) scene units, observed (T, dx) bool or None (all) -> Yn (T, d).
 
     Unobserved coordinates are never read (their rows of the map are dropped).  ``weights`` (T, dx), when given,
     replaces ``observed``: the precision of each coordinate relative to 1/σ² (0 = unobserved).  Frames sharing an
     observation pattern share one Hessian; a frame with nothing observed gets the prior's bounded mode.
+    progress: optional ``progress(done, T)`` after each group of frames solved (observes only).
     """
     out = np.empty((X.shape[0], lmap.W.shape[1]))
+    done = 0
     for rows, H, g in _frame_groups(X, observed, weights, lmap, prior):
         out[rows] = solve_box_qp(H, g, lo, hi)
+        done += rows.size
+        if progress is not None:
+            progress(done, X.shape[0])
     return out
 
 
@@ -143,12 +149,13 @@ def hidden_marker_weights(X: np.ndarray, observed: np.ndarray, times_s: np.ndarr
 
 
 def smooth_frames(X, observed, lmap: LinearMap, prior: PosePrior, lo, hi, *, times_s: np.ndarray,
-                  temporal_sigma: float, Y0: np.ndarray | None = None, max_iter: int = 500,
-                  weights: np.ndarray | None = None) -> np.ndarray:
+                  temporal_sigma: float, Y0: np.ndarray | None = None, max_iter: int = SMOOTH_MAX_ITER,
+                  weights: np.ndarray | None = None, progress=None) -> np.ndarray:
     """Whole-shot bounded MAP with the temporal term Σ_t ‖y_t − y_{t−1}‖² / (2 (σ_t Δt_t)²).
 
     temporal_sigma: σ_t, standardised target units per second.  times_s (T,) increasing seconds.  Solved with
-    L-BFGS-B (exact gradient, bounds native) from Y0 (default: the per-frame solution).
+    L-BFGS-B (exact gradient, bounds native) from Y0 (default: the per-frame solution).  progress: optional
+    ``progress(iteration, max_iter)`` after each L-BFGS iteration, then ``(max_iter, max_iter)`` (observes only).
     """
     T, d = X.shape[0], lmap.W.shape[1]
     if Y0 is None:
@@ -173,17 +180,28 @@ def smooth_frames(X, observed, lmap: LinearMap, prior: PosePrior, lo, hi, *, tim
         return f, G.ravel()
 
     bounds = np.column_stack([np.tile(lo, T), np.tile(hi, T)])
+    iterations = [0]
+
+    def step(_xk):
+        iterations[0] += 1
+        progress(min(iterations[0], max_iter), max_iter)
+
     res = minimize(fun, np.clip(Y0, lo, hi).ravel(), jac=True, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": max_iter, "ftol": 1e-13, "gtol": 1e-9})
+                   options={"maxiter": max_iter, "ftol": 1e-13, "gtol": 1e-9},
+                   callback=None if progress is None else step)
+    if progress is not None:
+        progress(max_iter, max_iter)
     return res.x.reshape(T, d)
 
 
 def solve_shot(gen, X: np.ndarray, observed: np.ndarray, times_s: np.ndarray, *, walk: bool = True,
-               temporal_sigma: float | None = None) -> GenerativeSourceMap:
+               temporal_sigma: float | None = None, progress=None) -> GenerativeSourceMap:
     """The bounded MAP poses of a shot on a fitted model ``gen`` (``GenerativeRetargeter``).  X (T, dx) scene units
     (values where ~observed never read), observed (T, dx) bool, times_s (T,) increasing seconds.  walk: hidden
     coordinates as pseudo-observations (``hidden_marker_weights``), else dropped; temporal_sigma: None (frames
-    alone) or σ_t of the whole-shot smoothing (``smooth_frames``)."""
+    alone) or σ_t of the whole-shot smoothing (``smooth_frames``).  progress: optional ``progress(done, total)``
+    (observes only): frames solved (total T) or, when smoothing, the smoother's L-BFGS iterations (total its
+    iteration cap; the per-frame start is quick); the last call is (total, total)."""
     observed = np.asarray(observed, dtype=bool)
     Xf = np.where(observed, X, 0.0)
     obs = None if observed.all() else observed
@@ -191,20 +209,22 @@ def solve_shot(gen, X: np.ndarray, observed: np.ndarray, times_s: np.ndarray, *,
     if obs is not None and walk and Xf.shape[0] > 1:
         Xf, weights = hidden_marker_weights(Xf, obs, times_s, gen.map_.noise, gen.marker_var_)
     lo, hi = gen.lower_, gen.upper_
-    Z = solve_frames(Xf, obs, gen.map_, gen.prior_, lo, hi, weights=weights)
-    if temporal_sigma is not None:
+    smooth = temporal_sigma is not None and Xf.shape[0] > 1
+    Z = solve_frames(Xf, obs, gen.map_, gen.prior_, lo, hi, weights=weights, progress=None if smooth else progress)
+    if smooth:
         Z = smooth_frames(Xf, obs, gen.map_, gen.prior_, lo, hi, times_s=times_s,
-                          temporal_sigma=float(temporal_sigma), Y0=Z, weights=weights)
+                          temporal_sigma=float(temporal_sigma), Y0=Z, weights=weights, progress=progress)
     if weights is None:
         weights = observed.astype(np.float64)
     return GenerativeSourceMap(Z=Z, X=reconstruct_markers(gen, Z), weights=weights)
 
 
 def map_source(gen, X: np.ndarray, observed: np.ndarray, *, times_s: np.ndarray, mode: str = "online",
-               temporal_sigma: float = 30.0) -> GenerativeSourceMap:
+               temporal_sigma: float = 30.0, progress=None) -> GenerativeSourceMap:
     """Bounded MAP poses of a shot.  X (T, dx) scene units (values where ~observed are never read), observed
     (T, dx) bool, times_s (T,) strictly increasing seconds, mode in GENERATIVE_MODES (see the module doc),
-    temporal_sigma σ_t (standardised target units per second, "offline" only; inf = no temporal term)."""
+    temporal_sigma σ_t (standardised target units per second, "offline" only; inf = no temporal term).
+    progress: optional ``progress(done, total)``, increasing, ending at (total, total) (see ``solve_shot``)."""
     if mode not in GENERATIVE_MODES:
         raise ValueError(f"mode must be one of {GENERATIVE_MODES}, got {mode!r}")
     smooth = None
@@ -212,7 +232,8 @@ def map_source(gen, X: np.ndarray, observed: np.ndarray, *, times_s: np.ndarray,
         if not temporal_sigma > 0:
             raise ValueError(f"temporal_sigma must be > 0, got {temporal_sigma!r}")
         smooth = float(temporal_sigma)
-    return solve_shot(_fitted(gen), X, observed, times_s, walk=mode != "independent", temporal_sigma=smooth)
+    return solve_shot(_fitted(gen), X, observed, times_s, walk=mode != "independent", temporal_sigma=smooth,
+                      progress=progress)
 
 
 def _fitted(gen):

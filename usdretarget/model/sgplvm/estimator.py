@@ -184,7 +184,7 @@ class SGPLVMEstimator(RetargetEstimator):
 
     # ---- fitting -----------------------------------------------------------------------------------------------
     def fit(self, X_l, Y_l, X_unlabeled=None, Y_unlabeled=None, *, source_names=None, target_names=None,
-            labeled_index_x=None, labeled_index_y=None, callback=None):
+            labeled_index_x=None, labeled_index_y=None, callback=None, progress=None):
         """Train on labelled pairs and unlabelled data of each space.
 
         X_l (l, dx), Y_l (l, dy)      labelled pairs, scene units, complete (NaN/inf -> ValueError).
@@ -194,6 +194,9 @@ class SGPLVMEstimator(RetargetEstimator):
         labeled_index_x / _y          optional row indices of X_unlabeled / Y_unlabeled that ARE the labelled
                                       frames: they and ± 2 neighbours are left out of the unlabelled draw.
         callback                      optional ``callback(iteration, energy)`` passed to ``train``.
+        progress                      optional ``progress(done, total)``: training iterations of the model
+                                      (total ``max_iter``; the last call is (total, total)), e.g. a
+                                      ``usdretarget.progress.Progress`` bar.  It only observes.
         """
         s = self._settings()
         X_l = check_matrix(X_l, "X_l")
@@ -210,8 +213,10 @@ class SGPLVMEstimator(RetargetEstimator):
             per_column_y=s["per_column_y"], n_unlabeled=s["n_unlabeled"], max_iter=s["max_iter"],
             theta3_max=s["theta3_max"], prior_weight=s["prior_weight"], seeds=seeds, source_names=source_names,
             target_names=target_names, labeled_index_x=labeled_index_x, labeled_index_y=labeled_index_y,
-            callback=callback,
+            callback=callback if progress is None else _with_progress(callback, progress, int(s["max_iter"])),
         )
+        if progress is not None:
+            progress(int(s["max_iter"]), int(s["max_iter"]))
         return self._set_state(state, latent_dim, n_neighbors, cv)
 
     def _set_state(self, state: dict, latent_dim, n_neighbors, cv_results=None):
@@ -248,10 +253,11 @@ class SGPLVMEstimator(RetargetEstimator):
         s = self._settings()
         return resolve_noise(self.normalizer_x_, self.model_, s["sigma_c"], s["sigma_t"])
 
-    def map_source(self, X, observed=None, times=None) -> MappedSource:
+    def map_source(self, X, observed=None, times=None, *, progress=None) -> MappedSource:
         """Latents and cleaned markers.  X (T, dx) scene units, frames in temporal order; observed (T, dx) bool or
-        None (= ~isnan(X)); times (T,) seconds or None.  Returns a MappedSource (Z (T, dz), X_clean (T, dx) scene
-        units, missing coordinates filled, constant columns as their constant; weights = the observed mask)."""
+        None (= ~isnan(X)); times (T,) seconds or None; progress: optional ``progress(done, total)`` (see
+        ``sgplvm.map_source``).  Returns a MappedSource (Z (T, dz), X_clean (T, dx) scene units, missing
+        coordinates filled, constant columns as their constant; weights = the observed mask)."""
         self._check_fitted()
         s = self._settings()  # mapping options are read at call time (they do not change the trained model)
         sigma_c, sigma_t = self.mapping_noise()
@@ -259,7 +265,7 @@ class SGPLVMEstimator(RetargetEstimator):
         Xn, Oa = source_frames(nx, X, observed)
         times = self._check_times(times, Xn.shape[0], None)
         r = map_source(self.model_, Xn, Oa, times_s=times, mode=s["mode"], sigma_c=sigma_c, sigma_t=sigma_t,
-                       frame_rate=s["frame_rate"])
+                       frame_rate=s["frame_rate"], progress=progress)
         weights = np.zeros((Xn.shape[0], nx.n_features))
         weights[:, nx.active] = Oa
         return MappedSource(Z=r.Z, X_clean=nx.inverse_transform(r.X), weights=weights, var=r.var)
@@ -342,3 +348,13 @@ def _config_name(config) -> str:
     if isinstance(config, dict):
         return str(config.get("base", "sgplvm"))
     return "sgplvm" if config is None else str(config)
+
+
+def _with_progress(callback, progress, total: int):
+    """A training ``callback(iteration, energy)`` that also reports ``progress(min(iteration, total), total)`` and
+    returns what ``callback`` (or None) returns."""
+    def both(iteration, energy):
+        progress(min(int(iteration), total), total)
+        return None if callback is None else callback(iteration, energy)
+
+    return both

@@ -51,6 +51,7 @@ WARM_ITER = 8  # Gauss-Newton iterations of the mean-only warm start
 WARM_TOL = 3e-2
 WARM_FTOL = 1e-6
 OFFLINE_PREPOLISH = 3  # batched Newton iterations on each frame's own objective before the joint smoother
+PROGRESS_FRAMES = 100  # the online filter reports progress every this many frames
 
 
 @dataclass
@@ -306,11 +307,13 @@ def _curvature(gp: GPMap, Z, Ks, om, B2, second_order=True, gs=None):
     return H
 
 
-def solve_frames(gp, Z0, C, Q, a, *, use_var=True, max_iter=30, tol=1e-5, ftol=1e-10, second_order=True):
+def solve_frames(gp, Z0, C, Q, a, *, use_var=True, max_iter=30, tol=1e-5, ftol=1e-10, second_order=True,
+                 progress=None):
     """Minimise :func:`frame_objective` for every frame (independent problems), batched damped Newton steps
     (Gauss-Newton + the mean's exact second-order term + Fisher term of the variance, made positive definite)
     with a backtracking line search.  A frame stops when its step moves < ``tol`` latent units or its Newton
-    decrement is below ``ftol``·(1 + |F|).
+    decrement is below ``ftol``·(1 + |F|).  progress: optional ``progress(done, T)`` after each iteration, done =
+    frames finished so far (observes only; the last call is (T, T)).
 
     Returns (Z (T, dz), F (T,), iterations).
     """
@@ -359,9 +362,13 @@ def solve_frames(gp, Z0, C, Q, a, *, use_var=True, max_iter=30, tol=1e-5, ftol=1
         moved = step * np.max(np.abs(p), axis=1)
         keep = ~(small | failed | (moved < tol))
         active = active[keep]
+        if progress is not None and active.size:
+            progress(T - active.size, T)
         if active.size == 0:
             break
         g, H = gt[keep], Ht[keep]
+    if progress is not None:
+        progress(T, T)
     return Z, F, it
 
 
@@ -491,14 +498,18 @@ def _clean_x(gp, Z, C, Q):
 # ----------------------------------------------------------------------------------------------------------------
 # the three modes
 # ----------------------------------------------------------------------------------------------------------------
-def _independent(gp, Xo, O, P, a, Zw):
+def _independent(gp, Xo, O, P, a, Zw, progress=None):
     obs = O.any(axis=1)
     T, d = Xo.shape
     Z = np.empty((T, gp.latent_dim))
     F = np.zeros(T)
     it = 0
+    n_unobserved = int(T - obs.sum())
     if obs.any():
-        Z[obs], F[obs], it = solve_frames(gp, Zw[obs], Xo[obs], P[obs], a)
+        cb = None if progress is None else (lambda done, _n: progress(n_unobserved + done, T))
+        Z[obs], F[obs], it = solve_frames(gp, Zw[obs], Xo[obs], P[obs], a, progress=cb)
+    elif progress is not None:
+        progress(T, T)
     if (~obs).any():
         z_rest = rest_latent(gp, a)
         Z[~obs] = z_rest
@@ -507,7 +518,7 @@ def _independent(gp, Xo, O, P, a, Zw):
     return Z, X, s, float(F.sum()), it
 
 
-def _online(gp, Xo, O, P, a, Zw, u, tp):
+def _online(gp, Xo, O, P, a, Zw, u, tp, progress=None):
     T, d = Xo.shape
     dz = gp.latent_dim
     Z = np.empty((T, dz))
@@ -550,6 +561,8 @@ def _online(gp, Xo, O, P, a, Zw, u, tp):
         Z[k] = zk[0]
         X[k] = xk[0]
         S[k] = sk[0]
+        if progress is not None and ((k + 1) % PROGRESS_FRAMES == 0 or k + 1 == T):
+            progress(k + 1, T)
     return Z, X, S, energy, n_iter
 
 
@@ -653,7 +666,7 @@ def offline_energy(model, Z, Xn, observed=None, *, sigma_c, sigma_t, times_s=Non
     return E, g.reshape(np.shape(Z))
 
 
-def _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter):
+def _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter, progress=None):
     T = Xo.shape[0]
     obs = O.any(axis=1)
     Z0 = Zw.copy()
@@ -681,13 +694,22 @@ def _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter):
         E, g = prob(Z.ravel())
         return E, np.einsum("tij,tj->ti", Linv, g.reshape(T, -1)).ravel()
 
+    iterations = [0]
+
+    def step(_wk):
+        iterations[0] += 1
+        progress(min(iterations[0], int(max_iter)), int(max_iter))
+
     res = minimize(
         fun,
         np.zeros(Z0.size),
         jac=True,
         method="L-BFGS-B",
         options={"maxiter": int(max_iter), "maxcor": OFFLINE_MAXCOR, "ftol": OFFLINE_FTOL, "gtol": 1e-6},
+        callback=None if progress is None else step,
     )
+    if progress is not None and iterations[0] < int(max_iter):
+        progress(int(max_iter), int(max_iter))
     res.x = (Z0 + np.einsum("tji,tj->ti", Linv, res.x.reshape(T, -1))).ravel()
     Z = res.x.reshape(T, -1)
     X, s = prob.x_and_var(Z)
@@ -707,6 +729,7 @@ def map_source(
     frame_rate: float = 30.0,
     max_iter: int = 500,
     logvar_weight: float = 1.0,
+    progress=None,
 ) -> SourceMapResult:
     """Map normalised source frames to latent points and cleaned markers.
 
@@ -722,6 +745,10 @@ def map_source(
     max_iter  iteration cap of the offline L-BFGS.
     logvar_weight  weight of the dx/2·log σ²(z) term (1 = the paper; it keeps latents where the X-GP is confident,
               and lowering it made mapping worse in our tests).
+    progress  optional ``progress(done, total)``, called with increasing ``done`` from ``(0, total)`` (before the
+              warm start) up to ``(total, total)``; it only observes.  online: frames filtered (every
+              PROGRESS_FRAMES frames), total T; independent: frames converged, total T; offline: L-BFGS
+              iterations, total ``max_iter``.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -734,13 +761,15 @@ def map_source(
         raise ValueError(f"logvar_weight must be a finite number >= 0, got {logvar_weight!r}")
     a = float(logvar_weight) * 0.5 * d
     sc2 = float(np.median(1.0 / P[O])) if O.any() else 0.0
+    if progress is not None:  # shown at once: the warm start below is a batched solve of its own
+        progress(0, int(max_iter) if mode == "offline" else T)
     with threadpool_limits(1):
         gp.alpha, gp.K_inv  # factor once, outside the loops
         Zw = _warm_start(gp, Xo, O, P, sc2)
         if mode == "independent":
-            Z, X, s, E, it = _independent(gp, Xo, O, P, a, Zw)
+            Z, X, s, E, it = _independent(gp, Xo, O, P, a, Zw, progress)
         elif mode == "online":
-            Z, X, s, E, it = _online(gp, Xo, O, P, a, Zw, u, tp)
+            Z, X, s, E, it = _online(gp, Xo, O, P, a, Zw, u, tp, progress)
         else:
-            Z, X, s, E, it = _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter)
+            Z, X, s, E, it = _offline(gp, Xo, O, P, a, Zw, u, tp, max_iter, progress)
     return SourceMapResult(Z=Z, X=X, var=s, energy=E, n_iter=it, mode=mode)
