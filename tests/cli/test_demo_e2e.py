@@ -85,6 +85,17 @@ def test_generated_layer_matches_golden(ran):
     _check_golden(ran[0] / "shot_retarget.usdc", GOLDEN)
 
 
+def test_demo_command_runs_the_generative_default_and_matches_the_golden(tmp_path):
+    """``usdretarget demo`` copies the committed sample (both graph files) and runs its /Graph: the golden layer."""
+    dest = tmp_path / "demo"
+    assert main(["-q", "demo", str(dest), "--no-progress"]) == 0
+    assert (dest / "paper_graph.usda").is_file() and not (dest / "shot_paper_model.usdc").exists()
+    root = Sdf.Layer.FindOrOpen(str(dest / "shot_retargeted.usda"))
+    assert root.customLayerData["usdretarget:graph"] == "/Graph"
+    assert "FitLinearMap" in Sdf.Layer.FindOrOpen(str(dest / "shot_model.usdc")).ExportToString()
+    _check_golden(dest / "shot_retarget.usdc", GOLDEN)
+
+
 def test_paper_graph_layer_matches_its_golden(ran_paper):
     root = Sdf.Layer.FindOrOpen(str(ran_paper / "shot_retargeted.usda"))
     assert root.customLayerData["usdretarget:graph"] == "/PaperGraph"

@@ -1,4 +1,5 @@
-"""``usdretarget demo [DIR]``: copy the sample shot into DIR and run it (``DIR/shot_retargeted.usda``)."""
+"""``usdretarget demo [DIR]``: copy the sample shot into DIR and run its own graph, the generative default
+(``DIR/shot_retargeted.usda``); the sample's ``paper_graph.usda`` is copied too."""
 
 from __future__ import annotations
 
@@ -20,9 +21,11 @@ def register(subparsers) -> None:
         help="copy the sample shot into a folder and retarget it",
         description=(
             "Copy the bundled sample shot (an actor's facial capture, the character 'Mira', 16 labelled poses, "
-            "unlabelled ranges and the retarget graph) into DIR and run its graph, leaving "
-            "DIR/shot_retargeted.usda beside DIR/shot.usda. DIR defaults to a new folder usdretarget_demo[_N] in "
-            "the current directory; an existing DIR must be empty."
+            "unlabelled ranges and two retarget graphs) into DIR and run its own graph /Graph, the generative "
+            "family (Retargeter()'s default), leaving DIR/shot_retargeted.usda beside DIR/shot.usda. The paper's "
+            "shared GPLVM runs on the same shot with: usdretarget run DIR/shot.usda --graph DIR/paper_graph.usda. "
+            "DIR defaults to a new folder usdretarget_demo[_N] in the current directory; an existing DIR must be "
+            "empty."
         ),
     )
     p.add_argument("dir", nargs="?", metavar="DIR", help="destination folder (new or empty)")
