@@ -10,9 +10,16 @@ from pathlib import Path
 SAMPLE_SHOT = Path(__file__).resolve().parents[1] / "sample_stages" / "shot"
 
 
-def copy_sample_shot(dest: Path) -> Path:
-    """Copy the sample shot's ``.usda`` layers into ``dest`` (created); returns ``dest/shot.usda``."""
+def copy_sample_shot(dest: Path, *, paper_graph: bool = False) -> Path:
+    """Copy the sample shot's ``.usda`` layers into ``dest`` (created); returns ``dest/shot.usda``.
+
+    ``paper_graph``: make the shot's own ``/Graph`` the paper's graph (the sample's ``paper_graph.usda`` renamed to
+    ``/Graph``, model layer ``shot_model.usdc``), for tests about the shared GPLVM's nodes and settings."""
     dest.mkdir(parents=True, exist_ok=True)
     for f in SAMPLE_SHOT.glob("*.usda"):
         shutil.copyfile(f, dest / f.name)
+    if paper_graph:
+        text = (SAMPLE_SHOT / "paper_graph.usda").read_text(encoding="utf-8")
+        text = text.replace("PaperGraph", "Graph").replace("shot_paper_model.usdc", "shot_model.usdc")
+        (dest / "graph.usda").write_text(text, encoding="utf-8")
     return dest / "shot.usda"

@@ -4,8 +4,15 @@ import json
 from pathlib import Path
 
 import pytest
+from sample_shot import copy_sample_shot
 
 from usdretarget.cli import main
+
+
+@pytest.fixture
+def shot(tmp_path):
+    """The sample shot with the paper's graph as its /Graph (these tests set and check GPLVM node inputs)."""
+    return copy_sample_shot(tmp_path / "shot", paper_graph=True)
 
 
 def files(folder: Path) -> dict[str, bytes]:

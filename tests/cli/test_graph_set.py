@@ -4,12 +4,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sample_shot import copy_sample_shot
 from pxr import Sdf, Usd, UsdSkel
 
 from usdretarget.cli import main
 from usdretarget.graph.usd_graph import read_graph
 from usdretarget.usd.overrides import (GRAPH_LAYER_KEY, OVERRIDES_KEY, graph_layer_path, overrides_layer_path)
 from usdretarget.usd.shot import open_shot
+
+
+@pytest.fixture
+def shot(tmp_path):
+    """The sample shot with the paper's graph as its /Graph (these tests set and check GPLVM node inputs)."""
+    return copy_sample_shot(tmp_path / "shot", paper_graph=True)
 
 
 def files(folder: Path) -> dict[str, bytes]:
@@ -181,12 +188,8 @@ def test_new_replaces_the_graph(shot, tmp_path, capsys):
     # the run gives what the sample's own generative graph gives
     assert main(["-q", "run", str(shot), "--out", str(tmp_path / "new")]) == 0
     assert (tmp_path / "new" / "shot_generative_model.usdc").is_file()
-    ref = tmp_path / "ref"
-    ref.mkdir()
-    for f in shot.parent.glob("*.usda"):
-        if not f.name.startswith("shot_"):
-            (ref / f.name).write_bytes(f.read_bytes())
-    assert main(["-q", "run", str(ref / "shot.usda"), "--graph", str(ref / "generative_graph.usda")]) == 0
+    ref = copy_sample_shot(tmp_path / "ref").parent  # the sample as shipped: its /Graph is the generative family
+    assert main(["-q", "run", str(ref / "shot.usda")]) == 0
     np.testing.assert_allclose(_weights(tmp_path / "new" / "shot_retargeted.usda"),
                                _weights(ref / "shot_retargeted.usda"), atol=1e-10)
     # again, another family: the graph layer is replaced, /Graph stays off

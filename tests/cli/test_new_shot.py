@@ -102,7 +102,7 @@ def test_sample_markers_three_commands(tmp_path, sample):
     # the sample's own generative graph over the sample shot: the same model on the same data
     ref = tmp_path / "ref"
     shutil.copytree(SAMPLE_SHOT, ref)
-    assert main(["run", str(ref / "shot.usda"), "--graph", str(ref / "generative_graph.usda")]) == 0
+    assert main(["run", str(ref / "shot.usda")]) == 0  # the sample's /Graph is the generative family
     ref_stage = Usd.Stage.Open(str(ref / "shot_retargeted.usda"))
     ref_anim = UsdSkel.Animation(ref_stage.GetPrimAtPath("/Character/Anim"))
     W = np.array([anim.GetBlendShapeWeightsAttr().Get(t) for t in times])

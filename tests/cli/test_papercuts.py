@@ -64,10 +64,12 @@ def test_png_size_follows_the_graph(shot, tmp_path):
     from usdretarget.graph.runner import open_shot
     from usdretarget.graph.usd_graph import read_graph
 
-    stage, path = open_shot(shot)
+    from sample_shot import copy_sample_shot
+
+    stage, path = open_shot(copy_sample_shot(tmp_path / "paper", paper_graph=True))
     g = validate_graph(read_graph(stage, path), default_registry())
     width, height = figure_size(g)
-    assert width == 16.0 and 3.0 < height < 4.0  # 10 layers: scaled down to a landscape page, 2 rows at most
+    assert width == 16.0 and 3.0 < height < 4.0  # the paper's 10 layers: scaled to a landscape page, 2 rows at most
     small = validate_graph(graph_from_spec({"Model": {"type": "LoadModel", "inputs": {"modelPath": "m.usda"}}}),
                            default_registry())
     assert figure_size(small) == (6.0, 3.5)
