@@ -19,7 +19,7 @@ from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port
 from usdretarget_nodes.mapping import CompletePose, FrameLatents, SourceMap
 from usdretarget_nodes.types import (GENERATIVE_MODEL, check_model, cleaned_markers, known_pose, model_input,
-                                     source_columns)
+                                     reuse_model_layer, source_columns)
 
 log = logging.getLogger("usdretarget.nodes.generative")
 
@@ -166,6 +166,9 @@ class FitLinearMap(Node):
         Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory", suffixes=(".usda", ".usdc", ".usd"), output_file=True),
     )
     outputs = (Port("model", GENERATIVE_MODEL, doc="a fitted generative-family estimator (GenerativeEstimator)"),)
+
+    def lookup(self, ctx, key, **literals):
+        return reuse_model_layer(self, ctx, key, literals.get("modelPath") or "")
 
     def compute(self, ctx, training, targets, poseModel, markerSpace, channelWeighting, noise, tau, modelPath):
         from usdretarget.model.generative import GenerativeEstimator, assemble_generative, channel_weights, fit_map

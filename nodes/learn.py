@@ -12,7 +12,7 @@ from pathlib import Path
 from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port
 from usdretarget.model.sgplvm import MAX_ITER
-from usdretarget_nodes.types import ANY_MODEL, SGPLVM_MODEL, NormalizedData, Selection
+from usdretarget_nodes.types import ANY_MODEL, SGPLVM_MODEL, NormalizedData, Selection, reuse_model_layer
 
 log = logging.getLogger("usdretarget.nodes.learn")
 
@@ -119,22 +119,7 @@ class TrainSGPLVM(Node):
     outputs = (Port("model", SGPLVM_MODEL, doc="a fitted shared-GPLVM estimator (SGPLVMEstimator)"),)
 
     def lookup(self, ctx, key, **literals):
-        path = literals.get("modelPath") or ""
-        if not path or not Path(path).is_file():
-            return None
-        from usdretarget.usd.model_io import check_model_layer_file, load_retargeter, read_model_layer
-
-        check_model_layer_file(path, force=getattr(ctx.output, "force", False))  # refuse before "retraining"
-        try:
-            _arrays, meta = read_model_layer(path)
-        except InputError as exc:
-            log.warning("%s: cannot reuse %s (%s); retraining", self.prim_path, path, exc)
-            return None
-        if meta.input_hash != key:
-            log.info("%s: %s was trained on other inputs; retraining", self.prim_path, path)
-            return None
-        ctx.report("training", f"reused {path} (inputs unchanged)")
-        return {"model": load_retargeter(path)}
+        return reuse_model_layer(self, ctx, key, literals.get("modelPath") or "")
 
     def compute(self, ctx, selection, prior, latents, normalizerX, normalizerY, maxIter, theta3Max, priorWeight,
                 modelPath):

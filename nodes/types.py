@@ -235,3 +235,28 @@ def source_column_names(source) -> tuple[str, ...]:
 def source_units_are_meters(source) -> bool:
     """True for marker sets (scene lengths), False for parameter sources (their own units)."""
     return not isinstance(source, ParameterSource)
+
+
+def reuse_model_layer(node, ctx, key: str, path: str):
+    """``{"model": estimator}`` from the model layer at ``path`` when it was trained with cache key ``key`` (so the
+    training node and what only it needed are skipped), else None (the engine logs why it retrains). A file there
+    that training could not replace is refused now, before anything trains."""
+    import logging
+    from pathlib import Path
+
+    from usdretarget.errors import InputError
+    from usdretarget.usd.model_io import check_model_layer_file, load_retargeter, read_model_layer
+
+    if not path or not Path(path).is_file():
+        return None
+    check_model_layer_file(path, force=getattr(ctx.output, "force", False))
+    try:
+        _arrays, meta = read_model_layer(path)
+    except InputError as exc:
+        logging.getLogger("usdretarget.nodes").warning("%s: cannot reuse %s (%s); retraining", node.prim_path,
+                                                       path, exc)
+        return None
+    if meta.input_hash != key:
+        return None
+    ctx.report("training", f"reused {path} (inputs unchanged)")
+    return {"model": load_retargeter(path)}

@@ -453,3 +453,25 @@ def test_stale_model_temp_of_a_dead_run_removed(shot):
     assert main(["-q", "run", str(shot), "--no-progress"]) == 0
     assert not stale.exists()
     assert not [p for p in shot.parent.iterdir() if ".tmp-" in p.name]
+
+
+def test_default_graph_reuses_its_model_layer_while_inputs_match(shot, caplog):
+    """The sample's /Graph (generative): the second run loads shot_model.usdc (the fit and what only it needed are
+    skipped) with the same animation; a changed fit input retrains it, saying why."""
+    from usdretarget.graph.runner import run_shot
+
+    first = run_shot(shot)
+    model = shot.parent / "shot_model.usdc"
+    assert first.result.status["/Graph/Train"] == "computed"
+    times, w1 = weights_samples(shot.parent / "shot_retargeted.usda")
+    stamp = model.stat().st_mtime_ns
+    second = run_shot(shot)
+    assert second.result.status["/Graph/Train"] == "loaded" and model.stat().st_mtime_ns == stamp
+    assert second.result.status["/Graph/MarkerPCA"] == "skipped"
+    times2, w2 = weights_samples(shot.parent / "shot_retargeted.usda")
+    assert times2 == times and np.array_equal(w1, w2)
+    add_input(shot, "Train", 'token inputs:channelWeighting = "none"')
+    with caplog.at_level(logging.INFO, logger="usdretarget"):
+        third = run_shot(shot)
+    assert third.result.status["/Graph/Train"] == "computed"
+    assert "retraining" in caplog.text and "trained on other inputs" in caplog.text

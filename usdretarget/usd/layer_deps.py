@@ -15,7 +15,7 @@ from pxr import Sdf, Tf
 
 from usdretarget.usd.safe_files import layer_file_state
 
-__all__ = ["BrokenLayer", "broken_dependencies"]
+__all__ = ["BrokenLayer", "broken_dependencies", "open_current"]
 
 
 @dataclass(frozen=True)
@@ -34,9 +34,20 @@ class BrokenLayer:
         return f"{self.path}: {self.reason} ({self.kind} @{self.asset}@ of {self.named_by})"
 
 
+def open_current(path: str) -> Sdf.Layer | None:
+    """``Sdf.Layer.FindOrOpen(path)`` as the file is now: a layer already in USD's registry (kept alive by an
+    earlier run in this process, or a DCC session) is reloaded when its file changed on disk since it was read
+    (``Reload()`` without force compares the file's modification time), unless it has unsaved edits, which are
+    never discarded. Raises ``Tf.ErrorException`` for a file that does not parse."""
+    layer = Sdf.Layer.FindOrOpen(path)
+    if layer is not None and not layer.anonymous and not layer.dirty:
+        layer.Reload()
+    return layer
+
+
 def _open(path: str) -> Sdf.Layer | None:
     try:
-        return Sdf.Layer.FindOrOpen(path)
+        return open_current(path)
     except Tf.ErrorException:
         return None
 

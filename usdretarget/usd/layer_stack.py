@@ -20,6 +20,7 @@ from pathlib import Path
 from pxr import Sdf, Tf
 
 from usdretarget.errors import InputError
+from usdretarget.usd.layer_deps import open_current
 from usdretarget.usd.safe_files import GENERATED_KEY
 from usdretarget.usd.safe_files import pxr_message as _error_text
 
@@ -40,7 +41,7 @@ def _open(path: str, *, what: str, referrer: str | None, asset: str | None) -> S
     """The layer at ``path`` (registry open), or InputError naming it and who refers to it."""
     via = f" ({what} @{asset}@ of {referrer})" if referrer else ""
     try:
-        layer = Sdf.Layer.FindOrOpen(path)  # through the asset resolver, so resolver-specific paths work too
+        layer = open_current(path)  # through the asset resolver; a cached layer is refreshed from disk
     except Tf.ErrorException as exc:
         raise InputError(f"{path}: cannot be parsed{via}: {_error_text(exc)}") from None
     if layer is None:
