@@ -192,8 +192,10 @@ class FitLinearMap(Node):
             gen, source_names=training.source_names, target_names=training.target_names,
             unlabeled_index_x=ms.index_x, unlabeled_index_y=tg.index_y, pose_prior_shrinkage=pm.shrinkage,
             pose_prior_weight=pm.weight, range_margin=pm.margin, channel_weighting=str(channelWeighting), **fixed)
+        markers = bool(training.source_names) and all(n.rsplit(".", 1)[-1] in ("x", "y", "z")
+                                                       for n in training.source_names)
         ctx.report("training", f"{tg.Yn_l.shape[0]} labels + {ms.index_x.size} / {tg.index_y.size} unlabelled, "
-                   f"generative: noise {lmap.noise:.3g} m², tau {lmap.tau:.3g}")
+                   f"generative: noise {lmap.noise:.3g} {'m²' if markers else '(curve value)²'}, tau {lmap.tau:.3g}")
         if modelPath:
             ctx.save_model(modelPath, r, input_hash=self.key, meters_per_unit=1.0)
             ctx.report("files", [modelPath])

@@ -28,6 +28,7 @@ def standardize_targets(Y_all: np.ndarray, *, constant_tol: float = 1e-10, names
     if constant.all():
         raise ValueError("Y: every target channel is constant over the labelled and unlabelled poses")
     if constant.any():
-        log.warning("target channel(s) %s are constant over the poses and are kept at their value",
-                    np.flatnonzero(constant).tolist())
+        idx = np.flatnonzero(constant).tolist()
+        which = [str(names[i]) for i in idx] if names is not None and len(names) == Y_all.shape[1] else idx
+        log.warning("target channel(s) %s are constant over the poses and are kept at their value", which)
     return Normalizer(mean=mean, scale=np.where(constant, 1.0, std), constant=constant, names=names)
