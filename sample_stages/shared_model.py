@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, Vt
+from usdretarget.usd import shot_authoring as A
 
 from usdretarget.sample_stages import face
 
@@ -64,18 +64,10 @@ def performance(n_frames: int, seed: int, *, shift_first: bool = False) -> dict[
     return {"markers": np.round(world, 3) + 0.0, "valid": valid}
 
 
-def _new_layer(path: Path, doc: str, n_frames: int | None = None) -> Usd.Stage:
-    if path.exists():
-        path.unlink()
-    stage = Usd.Stage.CreateNew(str(path))
-    stage.SetMetadata("metersPerUnit", 0.01)
-    stage.SetMetadata("upAxis", "Y")
-    stage.SetTimeCodesPerSecond(FPS)
-    stage.SetFramesPerSecond(FPS)
+def _new_layer(path: Path, doc: str, n_frames: int | None = None):
+    stage = A.create_layer(path, documentation=doc, meters_per_unit=0.01, time_codes_per_second=FPS)
     if n_frames is not None:
-        stage.SetStartTimeCode(START)
-        stage.SetEndTimeCode(START + n_frames - 1)
-    stage.GetRootLayer().documentation = doc
+        A.set_time_range(stage, START, START + n_frames - 1)
     return stage
 
 
@@ -85,35 +77,18 @@ def write_actor(path: Path, take: dict[str, np.ndarray]) -> Path:
     markers, valid = take["markers"], take["valid"]
     n = markers.shape[0]
     stage = _new_layer(path, f"Actor facial capture: {len(face.MARKER_NAMES)} markers, {n} frames at 24 fps, cm.", n)
-    stage.DefinePrim("/Actor", "Xform")
-    points = UsdGeom.Points.Define(stage, MARKERS_PATH)
-    prim = points.GetPrim()
-    prim.AddAppliedSchema("MocapMarkersAPI")
-    uniform = Sdf.VariabilityUniform
-    prim.CreateAttribute("mocap:markerNames", Sdf.ValueTypeNames.TokenArray, variability=uniform).Set(
-        Vt.TokenArray(list(face.MARKER_NAMES)))
-    prim.CreateAttribute("mocap:captureRate", Sdf.ValueTypeNames.Double, variability=uniform).Set(FPS)
-    prim.CreateAttribute("mocap:rigidMarkers", Sdf.ValueTypeNames.TokenArray, variability=uniform).Set(
-        Vt.TokenArray(list(face.RIGID_MARKERS)))
-    points.CreateWidthsAttr(Vt.FloatArray([0.4])).SetMetadata("interpolation", "constant")
-    pts_attr = points.CreatePointsAttr()
-    valid_attr = UsdGeom.PrimvarsAPI(prim).CreatePrimvar(
-        "mocap:valid", Sdf.ValueTypeNames.BoolArray, UsdGeom.Tokens.vertex).GetAttr()
-    with Sdf.ChangeBlock():
-        for t in range(n):
-            tc = Usd.TimeCode(START + t)
-            pts_attr.Set(Vt.Vec3fArray.FromNumpy(markers[t].astype(np.float32)), tc)
-            valid_attr.Set(Vt.BoolArray(valid[t].tolist()), tc)
-    stage.SetDefaultPrim(stage.GetPrimAtPath("/Actor"))
-    stage.GetRootLayer().Save()
+    A.define_prim(stage, "/Actor", "Xform")
+    A.define_marker_points(stage, MARKERS_PATH, names=face.MARKER_NAMES, points=markers, valid=valid,
+                           times=START + np.arange(n), capture_rate=FPS, rigid_names=face.RIGID_MARKERS, width=0.4)
+    A.set_default_prim(stage, "/Actor")
+    A.save_layer(stage)
     return path
 
 
 def _write_shot(path: Path, sublayers: list[str], n_frames: int, doc: str) -> Path:
     stage = _new_layer(path, doc, n_frames)
-    stage.GetRootLayer().subLayerPaths = sublayers
-    stage.GetRootLayer().defaultPrim = "Character"
-    stage.GetRootLayer().Save()
+    A.compose_root_layer(stage, sublayers, default_prim="Character")
+    A.save_layer(stage)
     return path
 
 
@@ -124,8 +99,8 @@ def write_train_graph(path: Path, model_path: str = "./model.usdc") -> Path:
     stage = _new_layer(path, "Retarget graph: train the generative model on this shot's labels, then map it.")
     author_generative_graph(stage, GRAPH_PATH, markers=MARKERS_PATH, correspondences="/Correspondences",
                             character=CHARACTER_ANIM, extra_parameters=(face.JAW_PARAMETER,), model_path=model_path)
-    stage.SetDefaultPrim(stage.GetPrimAtPath(GRAPH_PATH))
-    stage.GetRootLayer().Save()
+    A.set_default_prim(stage, GRAPH_PATH)
+    A.save_layer(stage)
     return path
 
 
@@ -144,8 +119,8 @@ def write_map_graph(path: Path, model_path: str) -> Path:
     author_node(stage, p + "Model", LoadModel, values={"modelPath": model_path})
     author_outputs(stage, p, model="Model.model", src=src, mode="online", source_map=GenerativeSourceMap,
                    target_map=GenerativeTargetMap)
-    stage.SetDefaultPrim(stage.GetPrimAtPath(GRAPH_PATH))
-    stage.GetRootLayer().Save()
+    A.set_default_prim(stage, GRAPH_PATH)
+    A.save_layer(stage)
     return path
 
 
