@@ -96,7 +96,33 @@ def _usd_validation(stage: Usd.Stage, skip: Iterable[str]) -> list[Issue]:
                 path = str(site.GetPrim().GetPath())
                 break
         issues.append(Issue(severity, error.GetIdentifier(), path, error.GetMessage().strip()))
+    written = _files_a_run_writes(stage)
+    issues = [i for i in issues if not (i.code.endswith("UnresolvableDependency")
+                                        and any(f in i.message for f in written))]
     return sorted(set(issues), key=lambda i: (i.path, i.code, i.message))
+
+
+def _files_a_run_writes(stage: Usd.Stage) -> set[str]:
+    """Resolved paths of the asset inputs of graph nodes that name files a run writes (``output_file`` ports, e.g.
+    ``TrainSGPLVM.inputs:modelPath``): not there before the first run, so USD's missing-reference validator must
+    not count them."""
+    from usdretarget.graph.registry import default_registry
+
+    registry, found = default_registry(), set()
+    for prim in stage.Traverse():
+        if prim.GetTypeName() != "RetargetNode":
+            continue
+        type_attr = prim.GetAttribute("node:type")
+        cls = registry.get(type_attr.Get()) if type_attr and type_attr.Get() else None
+        for port in getattr(cls, "inputs", ()):
+            attr = prim.GetAttribute(f"inputs:{port.name}") if port.output_file else None
+            value = attr.Get() if attr else None
+            if value is not None and getattr(value, "path", ""):
+                if value.resolvedPath:
+                    found.add(value.resolvedPath)
+                for spec in attr.GetPropertyStack(Usd.TimeCode.Default()):
+                    found.add(os.path.normpath(spec.layer.ComputeAbsolutePath(str(value.path))))
+    return {f"'{f}'" for f in found if f}
 
 
 def _schema_checks(prim: Usd.Prim) -> list[Issue]:

@@ -322,14 +322,16 @@ def _write_correspondences(tmp: Path, capture: Capture, previous_paths, poses: b
 
 def author_shot_graph(stage: Usd.Stage, family: str, *, capture: Capture, character: str) -> None:
     """The graph of ``family`` at /Graph: ReadSourceParameters for curves; ReadMarkers for markers, through
-    StabilizeHead only when the marker set has >= 3 rigid markers (else straight from ReadMarkers)."""
+    StabilizeHead only when the marker set has >= 3 rigid markers (else straight from ReadMarkers). The trained
+    model is kept in ``shot_model.usdc`` (``modelPath = ./model.usdc``, named after the shot by the run) and
+    reused while the training inputs match."""
     import usdretarget_nodes as N
     from usdretarget.graph.usd_graph import author_node
     from usdretarget_nodes.generative import GenerativeSourceMap, author_generative_graph
     from usdretarget_nodes.graphs import author_default_graph
 
     src = {"source_animation": capture.source} if capture.kind == "curves" else {"markers": capture.source}
-    common = dict(correspondences=CORRESPONDENCES, character=character, model_path="", **src)
+    common = dict(correspondences=CORRESPONDENCES, character=character, model_path="./model.usdc", **src)
     if family == "generative":
         author_generative_graph(stage, GRAPH_PATH, **common)
         source_map = GenerativeSourceMap
