@@ -17,6 +17,7 @@ import numpy as np
 
 from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port
+from usdretarget.usd.safe_files import USD_SUFFIXES
 from usdretarget_nodes.mapping import CompletePose, FrameLatents, SourceMap
 from usdretarget_nodes.types import (GENERATIVE_MODEL, check_model, cleaned_markers, known_pose, model_input,
                                      reuse_model_layer, source_columns)
@@ -163,7 +164,7 @@ class FitLinearMap(Node):
              doc="'range': weight channels by their unit-free relevance; 'none': all alike"),
         Port("noise", "double", -1.0, doc="σ² in meters² (negative: leave-one-out, with tau)"),
         Port("tau", "double", -1.0, doc="prior scale of the map (negative: leave-one-out, with noise)"),
-        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory", suffixes=(".usda", ".usdc", ".usd"), output_file=True),
+        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory", suffixes=USD_SUFFIXES, output_file=True),
     )
     outputs = (Port("model", GENERATIVE_MODEL, doc="a fitted generative-family estimator (GenerativeEstimator)"),)
 

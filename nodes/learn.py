@@ -11,6 +11,7 @@ from pathlib import Path
 
 from usdretarget.errors import InputError
 from usdretarget.graph import Node, Port
+from usdretarget.usd.safe_files import USD_SUFFIXES
 from usdretarget.model.sgplvm import MAX_ITER
 from usdretarget_nodes.types import ANY_MODEL, SGPLVM_MODEL, NormalizedData, Selection, reuse_model_layer
 
@@ -114,7 +115,7 @@ class TrainSGPLVM(Node):
         Port("theta3Max", "double", 1e4, doc="bound of each GP's noise precision (normalised units)"),
         Port("priorWeight", "double", 1.0, doc="weight of the LLE prior in the energy (1 = the paper; 0 = 'auto', "
                                                "dx + dy)"),
-        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory", suffixes=(".usda", ".usdc", ".usd"), output_file=True),
+        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory", suffixes=USD_SUFFIXES, output_file=True),
     )
     outputs = (Port("model", SGPLVM_MODEL, doc="a fitted shared-GPLVM estimator (SGPLVMEstimator)"),)
 
@@ -169,7 +170,7 @@ class LoadModel(Node):
     doc = "A trained model from a model layer (train once, map many shots)."
     reads_scene = True  # its key covers the model's content
     inputs = (Port("modelPath", "asset", required=True, doc="model layer written by TrainSGPLVM or FitLinearMap",
-                   suffixes=(".usda", ".usdc", ".usd")),)
+                   suffixes=USD_SUFFIXES),)
     outputs = (Port("model", ANY_MODEL, doc="a fitted estimator of either family (checked by the mapping nodes)"),)
 
     def compute(self, ctx, modelPath):

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from usdretarget.errors import InputError
+from usdretarget.usd.safe_files import USD_SUFFIXES as SHOT_SUFFIXES
 
-SHOT_SUFFIXES = (".usd", ".usda", ".usdc")
 
 
 @dataclass(frozen=True)

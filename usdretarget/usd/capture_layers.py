@@ -37,7 +37,7 @@ from pxr import Gf, Sdf, Tf, Vt
 from usdretarget.errors import InputError
 from usdretarget.io.capture import MarkerCapture
 from usdretarget.io.llf import TIMECODE_FPS, LiveLinkTake
-from usdretarget.usd.safe_files import check_replaceable
+from usdretarget.usd.safe_files import USD_SUFFIXES, check_replaceable
 
 log = logging.getLogger("usdretarget.usd.capture_layers")
 
@@ -139,7 +139,7 @@ def save_layer_atomic(layer: Sdf.Layer, out: str | Path, *, force: bool = False)
     from usdretarget.usd.output import atomic_export
 
     out = Path(out)
-    if out.suffix not in (".usda", ".usdc", ".usd"):
+    if out.suffix not in USD_SUFFIXES:
         raise InputError(f"{out}: output must end in .usda, .usdc or .usd")
     if not out.parent.is_dir():
         raise InputError(f"{out}: output folder {out.parent} does not exist")

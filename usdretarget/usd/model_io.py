@@ -41,7 +41,7 @@ from pxr import Sdf, Vt
 from usdretarget.errors import InputError
 from usdretarget.usd.output import _provenance_value as _plain
 from usdretarget.usd.output import atomic_export, open_layer
-from usdretarget.usd.safe_files import check_replaceable
+from usdretarget.usd.safe_files import USD_SUFFIXES, check_replaceable
 
 __all__ = [
     "MODEL_FORMAT_VERSION",
@@ -261,7 +261,7 @@ def is_model_layer(layer: Sdf.Layer) -> bool:
 
 def _check_write_args(dest: Path, arrays, input_hash, meters_per_unit, prim_name, up_axis) -> float:
     """ValueError for an argument of :func:`write_model_layer` that cannot be written; returns metersPerUnit."""
-    if dest.suffix not in (".usda", ".usdc", ".usd"):
+    if dest.suffix not in USD_SUFFIXES:
         raise ValueError(f"path: model layer must end in .usdc, .usda or .usd, got {dest.name!r}")
     if not isinstance(arrays, Mapping) or not arrays:
         raise ValueError("arrays: expected a non-empty dict of model arrays")

@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from usdretarget.errors import InputError
+from usdretarget.usd.safe_files import USD_SUFFIXES as MODEL_SUFFIXES
 
 log = logging.getLogger("usdretarget.usd.model_store")
 
-MODEL_SUFFIXES = (".usda", ".usdc", ".usd")
 NODE_TYPE_KEY = "usdretarget:nodeType"
 NODE_VERSION_KEY = "usdretarget:nodeVersion"
 

@@ -33,6 +33,7 @@ from usdretarget.errors import InputError
 
 __all__ = [
     "GENERATED_KEY",
+    "USD_SUFFIXES",
     "LayerFileState",
     "check_replaceable",
     "is_read_only",
@@ -45,6 +46,8 @@ __all__ = [
 
 _log = logging.getLogger("usdretarget.usd.safe_files")
 
+#: File suffixes of USD layers (the format follows the suffix; ``.usd`` may be either).
+USD_SUFFIXES = (".usda", ".usdc", ".usd")
 #: customLayerData key stamped (True) on every layer a usdretarget run generates.
 GENERATED_KEY = "usdretarget:generated"
 

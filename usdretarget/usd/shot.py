@@ -14,13 +14,13 @@ from pxr import Sdf, Usd
 
 from usdretarget.errors import InputError
 from usdretarget.usd.layer_stack import check_layers, check_time_metadata, prim_path_problem, user_prim_layers
+from usdretarget.usd.safe_files import USD_SUFFIXES
 
-GRAPH_SUFFIXES = (".usd", ".usda", ".usdc")
 
 
 def is_graph_file(graph: str | None) -> bool:
     """True when ``--graph`` names a file holding the graph rather than a prim path of the shot."""
-    return bool(graph) and (not graph.startswith("/") or Path(graph).suffix in GRAPH_SUFFIXES
+    return bool(graph) and (not graph.startswith("/") or Path(graph).suffix in USD_SUFFIXES
                             or Path(graph).is_file())
 
 

@@ -22,13 +22,12 @@ from pathlib import Path
 from pxr import Sdf, Usd
 
 from usdretarget.errors import InputError
-from usdretarget.usd.safe_files import layer_file_state
+from usdretarget.usd.safe_files import USD_SUFFIXES, layer_file_state
 
-__all__ = ["find_shots", "SHOT_SUFFIXES"]
+__all__ = ["find_shots"]
 
 _log = logging.getLogger("usdretarget.usd.shot_discovery")
 
-SHOT_SUFFIXES = (".usd", ".usda", ".usdc")
 GRAPH_TYPE = "RetargetGraph"
 
 
@@ -37,7 +36,7 @@ def _usd_files(folder: Path) -> list[Path]:
     for dirpath, dirnames, filenames in os.walk(folder):
         dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
         found += [Path(dirpath, f).resolve() for f in sorted(filenames)
-                  if not f.startswith(".") and Path(f).suffix.lower() in SHOT_SUFFIXES]
+                  if not f.startswith(".") and Path(f).suffix.lower() in USD_SUFFIXES]
     return found
 
 
