@@ -245,13 +245,13 @@ def reuse_model_layer(node, ctx, key: str, path: str):
     from pathlib import Path
 
     from usdretarget.errors import InputError
-    from usdretarget.usd.model_io import check_model_layer_file, load_retargeter, read_model_layer
+    from usdretarget.usd.model_io import check_model_layer_file, read_model_layer, retargeter_from_arrays
 
     if not path or not Path(path).is_file():
         return None
     check_model_layer_file(path, force=getattr(ctx.output, "force", False))
     try:
-        _arrays, meta = read_model_layer(path)
+        arrays, meta = read_model_layer(path)
     except InputError as exc:
         logging.getLogger("usdretarget.nodes").warning("%s: cannot reuse %s (%s); retraining", node.prim_path,
                                                        path, exc)
@@ -259,4 +259,4 @@ def reuse_model_layer(node, ctx, key: str, path: str):
     if meta.input_hash != key:
         return None
     ctx.report("training", f"reused {path} (inputs unchanged)")
-    return {"model": load_retargeter(path)}
+    return {"model": retargeter_from_arrays(arrays, meta)}  # the layer is read once

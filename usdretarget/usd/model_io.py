@@ -50,6 +50,7 @@ __all__ = [
     "ModelMetadata",
     "write_model_layer",
     "read_model_layer",
+    "retargeter_from_arrays",
     "check_model_layer_file",
     "load_retargeter",
     "save_retargeter",
@@ -508,16 +509,22 @@ def load_retargeter(path, *, meters_per_unit: float | None = None, prim_path: st
     ``meters_per_unit``: the unit of the markers it will map; a mismatch raises InputError (:func:`check_units`).
     ``return_metadata=True`` returns ``(retargeter, ModelMetadata)``.
     """
-    from usdretarget.model.retargeter import Retargeter
-
     arrays, meta = read_model_layer(path, prim_path=prim_path)
     if meters_per_unit is not None:
         check_units(meta, meters_per_unit)
+    retargeter = retargeter_from_arrays(arrays, meta)
+    return (retargeter, meta) if return_metadata else retargeter
+
+
+def retargeter_from_arrays(arrays: Mapping, meta: ModelMetadata):
+    """``Retargeter.from_arrays`` of what :func:`read_model_layer` returned; InputError naming the layer when the
+    arrays are not a valid model."""
+    from usdretarget.model.retargeter import Retargeter
+
     try:
-        retargeter = Retargeter.from_arrays(arrays)
+        return Retargeter.from_arrays(arrays)
     except (KeyError, ValueError, TypeError) as exc:
         raise InputError(f"{meta.path}:{meta.prim_path}: not a valid Retargeter model ({exc})") from None
-    return (retargeter, meta) if return_metadata else retargeter
 
 
 def check_units(model_meta: ModelMetadata | Mapping | float, meters_per_unit: float, *, rtol: float = 1e-9,
