@@ -129,6 +129,18 @@ def _skeleton_blend_shapes(stage: Usd.Stage, skel: Usd.Prim) -> tuple[str, ...]:
     return tuple(names)
 
 
+def _named_animation(stage: Usd.Stage, path: Path, prim_path: str, usage: str) -> Usd.Prim:
+    """The SkelAnimation ``prim_path`` of ``stage`` (read from ``path``), or InputError naming what is there
+    instead; ``usage`` (the option, or how to write it) ends the message."""
+    prim = stage.GetPrimAtPath(prim_path)
+    if not prim:
+        raise InputError(f"{path}: no prim {prim_path} ({usage.split()[0]})")
+    if not prim.IsA(UsdSkel.Animation):
+        raise InputError(f"{path}: {prim_path} is a {prim.GetTypeName() or 'typeless prim'}, not a SkelAnimation "
+                         f"({usage})")
+    return prim
+
+
 def resolve_character(spec: str) -> Character:
     """The character of ``RIG.usd[:PRIM]``: PRIM must be a SkelAnimation; without it the rig's only SkelAnimation,
     or the one its Skeleton's ``skel:animationSource`` names; several -> InputError listing them; none -> one is
@@ -139,12 +151,7 @@ def resolve_character(spec: str) -> Character:
     mpu = float(UsdGeom.GetStageMetersPerUnit(stage))
     up = str(UsdGeom.GetStageUpAxis(stage))
     if prim_path is not None:
-        prim = stage.GetPrimAtPath(prim_path)
-        if not prim:
-            raise InputError(f"{path}: no prim {prim_path} (--character)")
-        if not prim.IsA(UsdSkel.Animation):
-            raise InputError(f"{path}: {prim_path} is a {prim.GetTypeName() or 'typeless prim'}, not a SkelAnimation "
-                             "(--character RIG.usd:/Path/To/SkelAnimation)")
+        _named_animation(stage, path, prim_path, "--character RIG.usd:/Path/To/SkelAnimation")
         return Character(path, str(Sdf.Path(prim_path).GetPrefixes()[0]), prim_path, mpu, up)
     anims = _skel_animations(stage)
     if len(anims) > 1:
@@ -180,12 +187,7 @@ def resolve_animation_file(spec: str, option: str) -> tuple[Path, str, float]:
     path, prim_path = split_prim_spec(spec, option)
     stage = _open_stage(path, f"{option} file")
     if prim_path is not None:
-        prim = stage.GetPrimAtPath(prim_path)
-        if not prim:
-            raise InputError(f"{path}: no prim {prim_path} ({option})")
-        if not prim.IsA(UsdSkel.Animation):
-            raise InputError(f"{path}: {prim_path} is a {prim.GetTypeName() or 'typeless prim'}, not a SkelAnimation "
-                             f"({option})")
+        prim = _named_animation(stage, path, prim_path, option)
         if not _has_samples(prim):
             raise InputError(f"{path}: {prim_path} has no time-sampled blendShapeWeights ({option} needs poses)")
         return path, prim_path, float(stage.GetTimeCodesPerSecond())
