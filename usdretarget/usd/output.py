@@ -41,8 +41,8 @@ from usdretarget.usd.safe_files import (
     GENERATED_KEY,
     check_replaceable,
     layer_file_state,
-    pid_alive,
     pxr_message,
+    remove_files_of_dead_writers,
     remove_stale_temps,
     temp_name,
 )
@@ -207,20 +207,14 @@ def remove_stale_pending(generated: Path, root_path: Path) -> list[Path]:
     """Delete ``<stem>.pending-<pid>-<hex>.usdc`` files of this output left by processes that are gone, except
     the one the current root layer sublayers (a run killed after its commit point: that file is the output)."""
     keep = _root_references(root_path)
-    removed = []
-    try:
-        entries = list(generated.parent.iterdir())
-    except OSError:
-        return removed
-    for entry in entries:
-        m = _PENDING_RE.match(entry.name)
-        if (not m or m.group("stem") != generated.stem or m.group("suffix") != generated.suffix
-                or entry.name in keep or pid_alive(int(m.group("pid")))):
-            continue
-        _unlink_quietly([entry])
-        removed.append(entry)
-        _log.info("removed %s, left by an interrupted run", entry)
-    return removed
+
+    def writer_of(name: str) -> int | None:
+        m = _PENDING_RE.match(name)
+        if not m or m.group("stem") != generated.stem or m.group("suffix") != generated.suffix or name in keep:
+            return None
+        return int(m.group("pid"))
+
+    return remove_files_of_dead_writers(generated.parent, writer_of, "an interrupted run")
 
 
 def _link_or_copy(src: Path, dest: Path) -> None:

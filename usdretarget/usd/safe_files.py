@@ -40,6 +40,7 @@ __all__ = [
     "layer_file_state",
     "pid_alive",
     "pxr_message",
+    "remove_files_of_dead_writers",
     "remove_stale_temps",
     "temp_name",
 ]
@@ -160,23 +161,34 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_temps(final: str | os.PathLike) -> list[Path]:
-    """Delete the temporary files of ``final`` (:func:`temp_name` pattern) left by processes that are gone;
-    returns what was removed."""
-    final = Path(final)
+def remove_files_of_dead_writers(folder: Path, writer_of: Callable[[str], int | None], left_by: str) -> list[Path]:
+    """Delete the files in ``folder`` whose name ``writer_of`` maps to the pid of a process that is gone (None: not
+    such a file, or one to keep); ``left_by`` completes the log line "left by ..."; returns what was removed."""
     removed = []
     try:
-        entries = list(final.parent.iterdir())
+        entries = list(folder.iterdir())
     except OSError:
         return removed
     for entry in entries:
-        m = _TEMP_RE.match(entry.name)
-        if not m or m.group("name") != final.name or pid_alive(int(m.group("pid"))):
+        pid = writer_of(entry.name)
+        if pid is None or pid_alive(pid):
             continue
         try:
             entry.unlink()
         except OSError:
             continue
         removed.append(entry)
-        _log.info("removed %s, left by an interrupted write", entry)
+        _log.info("removed %s, left by %s", entry, left_by)
     return removed
+
+
+def remove_stale_temps(final: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files of ``final`` (:func:`temp_name` pattern) left by processes that are gone;
+    returns what was removed."""
+    final = Path(final)
+
+    def writer_of(name: str) -> int | None:
+        m = _TEMP_RE.match(name)
+        return int(m.group("pid")) if m and m.group("name") == final.name else None
+
+    return remove_files_of_dead_writers(final.parent, writer_of, "an interrupted write")
