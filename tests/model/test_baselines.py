@@ -27,14 +27,15 @@ def test_ridge_is_exact_on_a_linear_problem():
     assert b.alpha_ <= 1e-2
 
 
+@pytest.mark.parametrize("normalization", ["paper", "standardize"])
 @pytest.mark.parametrize("cls", [GPRBaseline, SVRBaseline])
-def test_nonlinear_baselines_beat_ridge(cls):
-    Xl, Yl, Xt, Yt = _smooth()
-    b = cls().fit(Xl, Yl)
+def test_nonlinear_baselines_beat_ridge(cls, normalization):
+    Xl, Yl, Xt, Yt = _smooth(n=80)
+    b = cls(normalization=normalization).fit(Xl, Yl)
     Y = b.predict(Xt)
     assert Y.shape == Yt.shape
     e = np.sqrt(np.mean((Y - Yt) ** 2))
-    e_ridge = np.sqrt(np.mean((RidgeBaseline().fit(Xl, Yl).predict(Xt) - Yt) ** 2))
+    e_ridge = np.sqrt(np.mean((RidgeBaseline(normalization=normalization).fit(Xl, Yl).predict(Xt) - Yt) ** 2))
     assert e < e_ridge
 
 
