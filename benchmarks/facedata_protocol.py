@@ -228,3 +228,43 @@ def last_observed_fill(X: np.ndarray, observed: np.ndarray) -> np.ndarray:
     first = np.argmax(observed, axis=0)
     idx = np.where(idx < 0, first[None, :], idx)
     return np.take_along_axis(X, idx, axis=0)
+
+
+def marker_dropouts(X: np.ndarray, *, fraction: float = 0.15, burst=(5, 30), seed: int = 0):
+    """Per-marker dropouts as optical capture produces them: each marker hidden independently in bursts of
+    burst[0]–burst[1] frames until about ``fraction`` of its frames are hidden.  X (T, 3M).  Returns (observed
+    (T, 3M) bool, hidden_frames (T,) bool = frames with at least one marker hidden, hidden (T, M) bool)."""
+    T, dx = X.shape
+    M = dx // 3
+    rng = np.random.default_rng(seed)
+    hidden = np.zeros((T, M), dtype=bool)
+    target = fraction * T
+    for m in range(M):
+        col = hidden[:, m]
+        while col.sum() < target:
+            length = int(rng.integers(burst[0], burst[1] + 1))
+            start = int(rng.integers(0, max(1, T - length)))
+            col[start:start + length] = True
+    observed = np.repeat(~hidden, 3, axis=1)
+    return observed, hidden.any(axis=1), hidden
+
+
+OCCLUSION_PATTERNS = ("region", "dropout")
+
+
+def occlusion_pattern(X: np.ndarray, pattern: str, seed: int = 0):
+    """(observed (T, 3M) bool, hidden_frames (T,) bool) of one named pattern: "region" (:func:`occlusion`, the
+    quarter of markers that move most hidden together in bursts) or "dropout" (:func:`marker_dropouts`)."""
+    if pattern == "region":
+        return occlusion(X, seed=seed)[:2]
+    if pattern == "dropout":
+        return marker_dropouts(X, seed=seed)[:2]
+    raise ValueError(f"unknown occlusion pattern {pattern!r} (known: {', '.join(OCCLUSION_PATTERNS)})")
+
+
+def coverage(Y_pred: np.ndarray, Y_std: np.ndarray, Y_true: np.ndarray, k: float) -> float:
+    """Share of true values inside Y_pred ± k·Y_std, pooled over all frames × channels whose std is > 0
+    (channels a model predicts as constant have no interval)."""
+    ok = np.broadcast_to(Y_std > 0, Y_true.shape)
+    inside = np.abs(Y_true - Y_pred) <= k * Y_std
+    return float(inside[ok].mean()) if ok.any() else float("nan")

@@ -99,8 +99,9 @@ def test_tiny_real_data_run(facedata, tmp_path, monkeypatch):
     assert len(cell["rms"]) == 1 and 0.0 < cell["rms"][0] < 0.5
     mean_rms = d["labels"]["facial"]["mean"]["5"]["rms"][0]
     assert 0.05 < mean_rms < 0.3  # weights units: the mean pose is off by about 0.15 on real takes
-    occ = d["occlusion"]["facial"]["ridge"]["5"]
-    assert occ["complete"][0] > 0 and occ["occluded"][0] > 0
+    for pattern in fp.OCCLUSION_PATTERNS:
+        occ = d["occlusion"]["facial"]["ridge"]["5"][pattern]
+        assert occ["complete"][0] > 0 and occ["occluded"][0] > 0
     assert "nonlinear" in d and d["nonlinear"]["facial"]["generative"]["5"]["rel"][0] > 0
     take = fp.load_take(facedata, "facial")
     assert take.markers.shape[1] == 3 * 108 and take.curves.shape[1] == 52
