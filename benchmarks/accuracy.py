@@ -220,9 +220,11 @@ class Runner:
         return T, n
 
     def draws(self, n_test):
+        """The paired draws: nested labels of at least 40 (so runs with other --labels share their draws and merge),
+        unlabelled rows of each space."""
         a = self.args
         return fp.make_draws(a.draws, self.label_take.curves.shape[0], n_test, self.pose_take.curves.shape[0],
-                             max_labels=max(a.labels + [20]), n_unlabeled=a.n_unlabeled, seed=a.seed)
+                             max_labels=max(a.labels + [40]), n_unlabeled=a.n_unlabeled, seed=a.seed)
 
     def fit_predict(self, label, name, kw, seed, Xl, Yl, Xu, Yu, X, times, observed_list, want_std=False):
         """Predictions for each entry of observed_list (None = complete); with ``want_std`` the first is (Y, std),
