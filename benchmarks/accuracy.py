@@ -211,7 +211,7 @@ class Runner:
                 "n_unlabeled": a.n_unlabeled, "draws": a.draws, "labels": a.labels, "seed": a.seed,
                 "max_frames": a.max_frames, "metric": "RMS over all scored frames x channels, weight units",
                 "baseline_normalization": "paper: centre, one scalar per space over labelled + unlabelled frames",
-                "rigs": a.rigs, "rig_seed": a.rig_seed, "occlusion_patterns": list(fp.OCCLUSION_PATTERNS),
+                "rigs": a.rigs, "rig_seed": a.rig_seed, "nonlinear_labels": a.nonlinear_labels, "occlusion_patterns": list(fp.OCCLUSION_PATTERNS),
                 "occlusion_labels": a.occlusion_labels, "methods": [m[0] for m in self.methods]}
 
     def test_data(self, take):
@@ -224,7 +224,8 @@ class Runner:
         unlabelled rows of each space."""
         a = self.args
         return fp.make_draws(a.draws, self.label_take.curves.shape[0], n_test, self.pose_take.curves.shape[0],
-                             max_labels=max(a.labels + [40]), n_unlabeled=a.n_unlabeled, seed=a.seed)
+                             max_labels=max(a.labels + a.nonlinear_labels + [40]), n_unlabeled=a.n_unlabeled,
+                             seed=a.seed)
 
     def fit_predict(self, label, name, kw, seed, Xl, Yl, Xu, Yu, X, times, observed_list, want_std=False):
         """Predictions for each entry of observed_list (None = complete); with ``want_std`` the first is (Y, std),
@@ -317,7 +318,7 @@ class Runner:
             rigs.append((lab.Y, pose.Y, true.Y, spread, ~true.eye_derived))
         res = self.results["nonlinear"].setdefault(take, {})
         draws = self.draws(n)
-        for l in a.labels:
+        for l in a.nonlinear_labels:
             for label, name, kw in self.methods:
                 cell = {"rel": [], "rel_noeye": []}
                 for Y_lab, Y_pose, Y_true, spread, keep in rigs:
@@ -673,6 +674,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--rig-seed", type=int, default=0, help="seed of the first generated rig (rig i: seed + i)")
     ap.add_argument("--experiments", default=",".join(EXPERIMENTS))
     ap.add_argument("--occlusion-labels", default="20", help="l values at which the occlusion is scored")
+    ap.add_argument("--nonlinear-labels", default="10,20,40", help="l values of the nonlinear experiment")
     ap.add_argument("--unlabeled-counts", default="0,10,25,50,100")
     ap.add_argument("--n-unlabeled", type=int, default=100)
     ap.add_argument("--max-frames", type=int, default=None, help="score only the first N frames of each take")
@@ -692,6 +694,7 @@ def parse_args(argv=None) -> argparse.Namespace:
             args.labels = QUICK["labels"]
     args.labels = [int(x) for x in args.labels.split(",") if x]
     args.occlusion_labels = [int(x) for x in args.occlusion_labels.split(",") if x]
+    args.nonlinear_labels = [int(x) for x in args.nonlinear_labels.split(",") if x]
     args.unlabeled_counts = [int(x) for x in args.unlabeled_counts.split(",") if x]
     args.experiments = [e for e in args.experiments.split(",") if e]
     for e in args.experiments:

@@ -125,6 +125,7 @@ def test_runs_without_matplotlib(tmp_path, monkeypatch, capsys):
 def test_quick_preset_and_explicit_values():
     full = accuracy.parse_args([])
     assert full.draws == 20 and full.labels == [5, 10, 20, 40] and full.rigs == 5
+    assert full.nonlinear_labels == [10, 20, 40] and full.occlusion_labels == [20]
     assert full.takes == "S07-001,S88-001" and set(full.experiments) == set(accuracy.EXPERIMENTS)
     q = accuracy.parse_args(["--quick"])
     assert q.draws == 3 and q.labels == [10, 20, 40]
@@ -140,6 +141,7 @@ def test_tiny_real_data_run_with_rigs_patterns_and_coverage(facedata, tmp_path, 
     out = tmp_path / "acc.json"
     rc = accuracy.main(["--takes", "facial", "--draws", "2", "--labels", "5", "--methods",
                         "ridge,ridge_std,retargeter", "--max-frames", "120", "--n-unlabeled", "30", "--rigs", "2",
+                        "--nonlinear-labels", "5",
                         "--experiments", "labels,occlusion,nonlinear,coverage", "--occlusion-labels", "5",
                         "--out", str(out), "--no-plots"])
     assert rc == 0

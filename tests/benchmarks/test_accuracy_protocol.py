@@ -92,7 +92,7 @@ def test_tiny_real_data_run(facedata, tmp_path, monkeypatch):
     out = tmp_path / "acc.json"
     rc = accuracy.main(["--takes", "facial", "--draws", "1", "--labels", "5", "--methods", "mean,ridge,generative",
                         "--max-frames", "150", "--n-unlabeled", "30", "--experiments", "labels,occlusion,nonlinear",
-                        "--occlusion-labels", "5", "--out", str(out), "--no-plots"])
+                        "--occlusion-labels", "5", "--nonlinear-labels", "5", "--out", str(out), "--no-plots"])
     assert rc == 0
     d = json.loads(out.read_text())
     cell = d["labels"]["facial"]["generative"]["5"]
