@@ -12,7 +12,8 @@ Two model families, sibling packages of the same shape (one file per step, one e
 
 Shared numerics live once: :mod:`.linalg` (jittered Cholesky), :mod:`.kernel` (RBF), :mod:`.box_qp` (the bounded frame
 solver), :mod:`.validation`, :mod:`.normalize` (``Normalizer``), :mod:`.estimator` (``MappedSource``, the base class).
-:class:`Retargeter` is the factory over the families; baselines with the same fit/predict interface are in
+:class:`Retargeter` is the factory over the families; :class:`RegionRetargeter` (:mod:`.regions`) splits the
+face into regions with one such model each; baselines with the same fit/predict interface are in
 :mod:`usdretarget.model.baselines` (scikit-learn, imported on demand).
 """
 
@@ -20,6 +21,7 @@ from .estimator import MappedSource
 from .generative import GenerativeEstimator, GenerativeRetargeter
 from .kernel import rbf_kernel
 from .normalize import Normalizer, normalize
+from .regions import RegionRetargeter
 from .retargeter import Retargeter
 from .sgplvm import (
     GPMap,
@@ -61,6 +63,7 @@ __all__ = [
     "PoseCompletion",
     "MappedSource",
     "Retargeter",
+    "RegionRetargeter",
     "SGPLVMEstimator",
     "GenerativeEstimator",
     "GenerativeRetargeter",
