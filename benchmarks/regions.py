@@ -2,6 +2,7 @@
 
     python benchmarks/regions.py                             # S07-001 and S88-001, l = 10, 20, 40, 5 draws
     python benchmarks/regions.py --draws 2 --labels 10 --takes S07-001 --methods whole,upper_lower
+    python benchmarks/regions.py --merge a.json b.json --out all.json   # runs of other takes (same seed) together
 
 The accuracy protocol (benchmarks/accuracy.py, benchmarks/facedata_protocol.py): l labelled frames of alex_rom_3
 (nested draws), 100 unlabelled source frames of the test take (never scored), 100 unlabelled target poses of
@@ -20,6 +21,7 @@ data folder.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import time
@@ -132,6 +134,22 @@ def output(results: dict) -> dict:
             "summary": summarise(results["raw"]), "timing": timing}
 
 
+def merge(paths) -> dict:
+    """Runs of different takes (or methods) with the same seed and draws, merged into one output."""
+    raw, regions, timing, protocols = {}, {}, {}, []
+    for p in paths:
+        d = json.loads(Path(p).read_text())
+        protocols.append(d.get("protocol"))
+        for take, by_l in d.get("raw", {}).items():
+            for l, cells in by_l.items():
+                raw.setdefault(take, {}).setdefault(l, {}).update(cells)
+        for take, by_m in d.get("regions", {}).items():
+            for m, by_l in by_m.items():
+                regions.setdefault(take, {}).setdefault(m, {}).update(by_l)
+        timing.update(d.get("timing", {}))
+    return {"protocol": protocols, "raw": raw, "regions": regions, "summary": summarise(raw), "timing": timing}
+
+
 def markdown(summ: dict) -> str:
     """One table per take: rows l × method, columns the four metrics (mean ± SE; region methods add ×ratio to
     whole, wins/n and p)."""
@@ -165,6 +183,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-frames", type=int, default=None, help="score only the first N frames of each take")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(fp.RESULTS_DIR / "regions.json"))
+    ap.add_argument("--merge", nargs="+", metavar="JSON", help="merge earlier runs' JSON into --out; runs nothing")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
@@ -176,6 +195,13 @@ def main(argv=None) -> int:
             ap.error(f"--methods: unknown method {m!r} (known: {', '.join(METHODS)})")
     if args.draws < 1 or not args.labels or min(args.labels) < 2:
         ap.error("--draws must be >= 1 and --labels a list of l >= 2")
+    if args.merge:
+        out = merge(args.merge)
+        accuracy.write_json(out, Path(args.out))
+        md = markdown(out["summary"])
+        Path(args.out).with_suffix(".md").write_text(md)
+        print(md)
+        return 0
     root = fp.facedata_root()
     if root is None:
         print("../shared/facedata not found (set USDRETARGET_FACEDATA): regions benchmark skipped")

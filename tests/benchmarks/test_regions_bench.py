@@ -62,3 +62,17 @@ def test_tiny_real_data_run(facedata, tmp_path, monkeypatch):
     assert len(named) == 2 and "browInnerUp" in named[0]["params"] and "jawOpen" in named[1]["params"]
     assert sum(r["n_markers"] for r in named) > 108  # the two bands overlap
     assert out.with_suffix(".md").read_text().count("| 8 |") == 4
+
+
+def test_merge_joins_runs_of_different_takes(tmp_path):
+    cells = {m: {k: [0.1, 0.2] for k in bench.METRICS} for m in ("whole", "auto")}
+    for take in ("A", "B"):
+        (tmp_path / f"{take}.json").write_text(json.dumps(
+            {"protocol": {"takes": take}, "raw": {take: {"10": cells}}, "regions": {take: {"auto": {"10": []}}},
+             "timing": {"auto": {"fit_s": 1.0, "predict_s": 0.5}}}))
+    out = tmp_path / "all.json"
+    assert bench.main(["--merge", str(tmp_path / "A.json"), str(tmp_path / "B.json"), "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert sorted(d["summary"]) == ["A", "B"] and sorted(d["regions"]) == ["A", "B"]
+    assert d["summary"]["B"]["10"]["auto"]["rms"]["vs_whole"]["ratio"] == pytest.approx(1.0)
+    assert out.with_suffix(".md").read_text().count("**regions ·") == 2
