@@ -24,6 +24,10 @@ at least one group).
 Blend.  A parameter of one region is that region's prediction.  A parameter of several regions is their
 precision-weighted mean (weights 1/σ²_r per frame, σ_r each region's predictive std), with the std of that mixture:
 sqrt(Σ w_r (σ_r² + (μ_r − μ)²) / Σ w_r).  Rows are frames, columns parameters, times are seconds.
+
+Measured (benchmarks/regions.py, the accuracy protocol): at 10 labels the default split is ~5% lower RMS than one
+whole-face Retargeter() (~16% without the eye channels); at 20 and 40 labels and under occlusion it is not better
+on all channels.  Optional, not the default.
 """
 
 from __future__ import annotations
