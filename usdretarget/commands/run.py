@@ -70,16 +70,41 @@ def execute(shot, args) -> int:
     except ExecutionError as exc:
         log.error("%s", exc)
         return 1
-    _print(summary, args)
+    _print(summary, args, check=_check_these(summary))
     return 0
 
 
-def _print(summary, args) -> None:
+def _check_these(summary) -> tuple[list[float], str] | None:
+    """The frames of the run's output whose normalised variance is in the top 5%, and them as compact ranges
+    (None when the run wrote no variance, e.g. a graph without a target map)."""
+    from usdretarget.errors import InputError
+    from usdretarget.usd.check_frames import compact_ranges, top_variance_frames, variance_samples
+    from usdretarget.usd.output import open_layer
+
+    if summary.generated is None:
+        return None
+    try:
+        found = variance_samples(open_layer(summary.generated, what="generated layer"))
+    except InputError:
+        return None
+    if len(found) != 1:
+        return None
+    (times, variance), = found.values()
+    frames = top_variance_frames(times, variance)
+    return [float(t) for t in frames], compact_ranges(frames, times)
+
+
+def _print(summary, args, check=None) -> None:
     if getattr(args, "json", False):
-        json.dump(summary.as_dict(), sys.stdout, indent=2, default=str)
+        data = summary.as_dict()
+        if check is not None:
+            data["checkThese"] = check[0]
+        json.dump(data, sys.stdout, indent=2, default=str)
         sys.stdout.write("\n")
     else:
         print(summary.text(), file=sys.stdout)
+        if check is not None:
+            print(f"check these: {check[1]}  (top 5% normalised variance)", file=sys.stdout)
 
 
 def run(args) -> int:
