@@ -180,14 +180,16 @@ def select_parameters(shot: RetargetedShot, names) -> list[int]:
 
 
 def check_frame(shot: RetargetedShot, time: float) -> float:
-    """``time`` when it is a frame of the retargeted animation; InputError naming the shot's range (or the
-    nearest frame when it falls between frames)."""
+    """The frame of the retargeted animation at ``time`` (within 0.01 time codes, or a quarter of the smallest
+    frame step: a time printed with fewer digits still finds its frame); InputError naming the shot's range, or
+    the nearest frame when ``time`` falls between frames."""
     t = np.asarray(shot.times)
-    if time < t[0] or time > t[-1]:
+    if time < t[0] - 1e-9 or time > t[-1] + 1e-9:
         raise InputError(f"--frame {time:g}: outside the shot ({shot.anim_path} has frames {t[0]:g}-{t[-1]:g})")
     k = int(np.argmin(np.abs(t - time)))
-    if abs(t[k] - time) > 1e-6:
-        raise InputError(f"--frame {time:g}: not a frame of {shot.anim_path} (nearest {t[k]:g})")
+    tolerance = min(0.01, 0.25 * float(np.diff(t).min())) if t.size > 1 else 0.01
+    if abs(t[k] - time) > tolerance:
+        raise InputError(f"--frame {time:g}: not a frame of {shot.anim_path} (nearest {t[k]:.10g})")
     return float(t[k])
 
 
@@ -226,7 +228,7 @@ def frame_pose(shot: RetargetedShot, time: float) -> FramePose:
     from usdretarget.usd.rigs import deform, read_blendshape_rig
 
     time = check_frame(shot, time)
-    row = shot.values[int(np.searchsorted(shot.times, time))]
+    row = shot.values[int(np.argmin(np.abs(shot.times - time)))]
     values = dict(zip(shot.names, (float(v) for v in row)))
     stage = shot.stage
     tc = Usd.TimeCode(time)
