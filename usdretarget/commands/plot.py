@@ -1,4 +1,4 @@
-"""``usdretarget plot SHOT.usda [--out FILE.png] [--params a,b | --count N] [--frame T]``: pictures of a run's output."""
+"""``usdretarget plot SHOT.usda [--out FILE.png] [--params a,b | --count N] [--frame T]``: pictures of a run."""
 
 from __future__ import annotations
 

@@ -74,37 +74,40 @@ def execute(shot, args) -> int:
     return 0
 
 
-def _check_these(summary) -> tuple[list[float], str] | None:
-    """The frames of the run's output whose normalised variance is in the top 5%, and them as compact ranges
-    (None when the run wrote no variance, e.g. a graph without a target map)."""
+def _check_these(summary) -> list[tuple[str, list[float], str]]:
+    """Per animation the run wrote a ``retarget:variance`` on: (prim path, the frames whose normalised variance
+    is in the top 5%, the same as compact ranges). Empty when the run wrote no variance."""
     from usdretarget.errors import InputError
     from usdretarget.usd.check_frames import compact_ranges, top_variance_frames, variance_samples
     from usdretarget.usd.output import open_layer
 
     if summary.generated is None:
-        return None
+        return []
     try:
         found = variance_samples(open_layer(summary.generated, what="generated layer"))
     except InputError:
-        return None
-    if len(found) != 1:
-        return None
-    (times, variance), = found.values()
-    frames = top_variance_frames(times, variance)
-    return [float(t) for t in frames], compact_ranges(frames, times)
+        return []
+    out = []
+    for path, (times, variance) in sorted(found.items()):
+        frames = top_variance_frames(times, variance)
+        out.append((path, [float(t) for t in frames], compact_ranges(frames, times)))
+    return out
 
 
-def _print(summary, args, check=None) -> None:
+def _print(summary, args, check=()) -> None:
     if getattr(args, "json", False):
         data = summary.as_dict()
-        if check is not None:
-            data["checkThese"] = check[0]
+        if len(check) == 1:
+            data["checkThese"] = check[0][1]
+        elif check:
+            data["checkThese"] = {path: frames for path, frames, _ in check}
         json.dump(data, sys.stdout, indent=2, default=str)
         sys.stdout.write("\n")
     else:
         print(summary.text(), file=sys.stdout)
-        if check is not None:
-            print(f"check these: {check[1]}  (top 5% normalised variance)", file=sys.stdout)
+        for path, _, text in check:
+            where = f" ({path})" if len(check) > 1 else ""
+            print(f"check these{where}: {text}  (top 5% normalised variance)", file=sys.stdout)
 
 
 def run(args) -> int:

@@ -1,8 +1,8 @@
 """The shot picture: retargeted curves with their ±2σ band, the label times, and a strip of per-frame confidence.
 
 One row per parameter (each in its own units) over the stage time codes, then a strip of the normalised
-``retarget:variance`` (scaled from its smallest to its largest value over the shot; dark: less certain) with the "check these"
-frames marked. The figure is ``CURVES_WIDTH`` x (``ROW_HEIGHT`` per parameter + ``STRIP_HEIGHT``) pixels.
+``retarget:variance`` (scaled from its smallest to its largest value over the shot; dark: less certain) with the
+"check these" frames marked. The figure is ``CURVES_WIDTH`` x (``ROW_HEIGHT`` per parameter + ``STRIP_HEIGHT``) pixels.
 """
 
 from __future__ import annotations

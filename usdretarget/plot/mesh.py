@@ -1,10 +1,11 @@
 """The frame picture: the character's deformed mesh at one frame beside the capture at that frame.
 
 Left: the mesh seen from the front (the stage's up axis up; Y-up looks down -Z, Z-up looks down +Y), its
-triangles coloured by their distance from the rest pose, flat-shaded and drawn back to front (vectorised; an 11k-vertex head draws in about a second), with the
-controls that are not blend shapes (e.g. ``jawRotate``) and the strongest blend-shape weights written as values. Without a blend-shape mesh the
-parameter values are drawn as bars. Right: the markers from the front (the occluded ones named), or the source
-curves as bars. The figure is ``FRAME_WIDTH`` x ``FRAME_HEIGHT`` pixels.
+triangles coloured by their distance from the rest pose, flat-shaded and drawn back to front (vectorised: a
+5k-point head draws in about a second), with the controls that are not blend shapes (e.g. ``jawRotate``) and the
+strongest blend-shape weights written as values. Without a blend-shape mesh the parameter values are drawn as
+bars. Right: the markers from the front (the occluded ones named), or the source curves as bars. The figure is
+``FRAME_WIDTH`` x ``FRAME_HEIGHT`` pixels.
 """
 
 from __future__ import annotations
