@@ -70,16 +70,44 @@ def execute(shot, args) -> int:
     except ExecutionError as exc:
         log.error("%s", exc)
         return 1
-    _print(summary, args)
+    _print(summary, args, check=_check_these(summary))
     return 0
 
 
-def _print(summary, args) -> None:
+def _check_these(summary) -> list[tuple[str, list[float], str]]:
+    """Per animation the run wrote a ``retarget:variance`` on: (prim path, the frames whose normalised variance
+    is in the top 5%, the same as compact ranges). Empty when the run wrote no variance."""
+    from usdretarget.errors import InputError
+    from usdretarget.usd.check_frames import compact_ranges, top_variance_frames, variance_samples
+    from usdretarget.usd.output import open_layer
+
+    if summary.generated is None:
+        return []
+    try:
+        found = variance_samples(open_layer(summary.generated, what="generated layer"))
+    except InputError:
+        return []
+    out = []
+    for path, (times, variance) in sorted(found.items()):
+        frames = top_variance_frames(times, variance)
+        out.append((path, [float(t) for t in frames], compact_ranges(frames, times)))
+    return out
+
+
+def _print(summary, args, check=()) -> None:
     if getattr(args, "json", False):
-        json.dump(summary.as_dict(), sys.stdout, indent=2, default=str)
+        data = summary.as_dict()
+        if len(check) == 1:
+            data["checkThese"] = check[0][1]
+        elif check:
+            data["checkThese"] = {path: frames for path, frames, _ in check}
+        json.dump(data, sys.stdout, indent=2, default=str)
         sys.stdout.write("\n")
     else:
         print(summary.text(), file=sys.stdout)
+        for path, _, text in check:
+            where = f" ({path})" if len(check) > 1 else ""
+            print(f"check these{where}: {text}  (top 5% normalised variance)", file=sys.stdout)
 
 
 def run(args) -> int:
