@@ -6,7 +6,7 @@ opened); the mathematics lives in :mod:`usdretarget.model` and never imports ``p
 
 __version__ = "0.1.0"
 
-__all__ = ["Retargeter", "__version__"]
+__all__ = ["Retargeter", "suggest_frames", "__version__"]
 
 
 from usdretarget._source_tree import map_top_level_packages as _map_top_level_packages  # noqa: E402
@@ -23,4 +23,8 @@ def __getattr__(name):
         from usdretarget.model.retargeter import Retargeter
 
         return Retargeter
+    if name == "suggest_frames":
+        from usdretarget.model.suggest import suggest_frames
+
+        return suggest_frames
     raise AttributeError(f"module 'usdretarget' has no attribute {name!r}")

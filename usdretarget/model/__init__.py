@@ -21,6 +21,7 @@ from .generative import GenerativeEstimator, GenerativeRetargeter
 from .kernel import rbf_kernel
 from .normalize import Normalizer, normalize
 from .retargeter import Retargeter
+from .suggest import suggest_frames
 from .sgplvm import (
     GPMap,
     LLEPrior,
@@ -61,6 +62,7 @@ __all__ = [
     "PoseCompletion",
     "MappedSource",
     "Retargeter",
+    "suggest_frames",
     "SGPLVMEstimator",
     "GenerativeEstimator",
     "GenerativeRetargeter",
