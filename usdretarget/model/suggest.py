@@ -15,10 +15,13 @@ components to the pose (greedy, transductive "V-optimal" design):
 * Greedy: the best candidate is chosen, Σ updated (Sherman–Morrison), repeated ``n`` times: the ranks are nested
   (the first k of ``suggest_frames(..., n)`` are ``suggest_frames(..., k)``).
 
-Ties (equal scores to 1e-12 relative) are broken by a random permutation drawn from ``random_state``, so the result
-is deterministic for a given random_state.  Y_labeled / Y_unlabeled are validated against X but do not change the
-ranking: for the linear-Gaussian map the pose uncertainty of a frame does not depend on the labelled poses, only on
-where the labelled frames lie (see the benchmark, benchmarks/suggest.py, for the measured comparison).
+Exact ties are broken by a random permutation drawn from ``random_state``, so the result is deterministic for a
+given random_state.  Y_labeled / Y_unlabeled are validated against X but do not change the ranking: the model's own
+per-frame uncertainty (``Retargeter().predict_std``) is the same for every frame (measured on the real-data protocol:
+its spread over the pool's frames is 0), because the generative family's pose posterior given a frame is
+linear-Gaussian with a frame-independent covariance; what labels change is the map's uncertainty, which depends only
+on where the labelled frames lie.  Measured on the accuracy protocol (benchmarks/suggest.py) against random labels
+and a greedy D-optimal design (``criterion="dopt"``: each frame's own variance, no representativeness).
 """
 
 from __future__ import annotations
