@@ -137,3 +137,15 @@ def test_a_killed_write_leaves_the_old_or_the_new_suggestion(shot, capsys):
     # the next write removes what killed writers left behind
     assert main(["suggest", str(shot), "--count", "4"]) == 0
     assert not [p for p in shot.parent.iterdir() if ".tmp-" in p.name]
+
+
+def test_only_a_labels_layer_usdretarget_owns_is_written(shot, capsys):
+    actor = shot.parent / "actor.usda"
+    before = actor.read_bytes()
+    assert main(["suggest", str(shot), "--count", "2", "--labels", str(actor)]) == 2
+    assert "actor.usda" in capsys.readouterr().err and actor.read_bytes() == before
+    other = shot.parent / "mine_labels.usda"
+    assert main(["suggest", str(shot), "--count", "2", "--labels", str(other)]) == 0
+    assert other.is_file() and not labels_layer_path(shot).exists()
+    assert main(["suggest", str(other), "--count", "2"]) == 2  # a labels layer is not a shot
+    assert "is a labels layer" in capsys.readouterr().err
