@@ -17,4 +17,5 @@ COMMAND_MODULES = (
     "import_c3d",
     "label",
     "plot",
+    "suggest",
 )

@@ -23,6 +23,7 @@ from .kernel import rbf_kernel
 from .normalize import Normalizer, normalize
 from .regions import RegionRetargeter
 from .retargeter import Retargeter
+from .suggest import suggest_frames
 from .sgplvm import (
     GPMap,
     LLEPrior,
@@ -64,6 +65,7 @@ __all__ = [
     "MappedSource",
     "Retargeter",
     "RegionRetargeter",
+    "suggest_frames",
     "SGPLVMEstimator",
     "GenerativeEstimator",
     "GenerativeRetargeter",
