@@ -16,4 +16,5 @@ COMMAND_MODULES = (
     "import_llf",
     "import_c3d",
     "label",
+    "pose",
 )

@@ -169,3 +169,22 @@ def prim_path_problem(text: str) -> str | None:
     if not path.IsAbsolutePath() or not path.IsPrimPath() or path == Sdf.Path.absoluteRootPath:
         return "not an absolute prim path (e.g. /Actor/MarkersCleaned)"
     return None
+
+
+def add_posing_layer(stage, shot_path: str | os.PathLike, *, posing: str | os.PathLike | None = None) -> Path | None:
+    """Compose the shot's posing layer (``SHOT_posing.usda``, written by ``usdretarget pose``) into an open
+    ``stage`` as the first (strongest) session sublayer: in front of the labels and override layers, so its poses
+    win over everything a run or the animator's layers author. Returns the path composed, or None when there is
+    no posing layer or the stage's layer stack has it already. An unreadable one raises InputError naming it."""
+    from usdretarget.usd.posing_layer import posing_layer_path
+
+    path = Path(posing) if posing is not None else posing_layer_path(shot_path)
+    if not path.is_file():
+        return None
+    real = os.path.realpath(path)
+    if any(layer.realPath and os.path.realpath(layer.realPath) == real
+           for layer in stage.GetLayerStack(includeSessionLayers=True)):
+        return None
+    _open(real, what="posing layer", referrer=None, asset=None)
+    stage.GetSessionLayer().subLayerPaths.insert(0, real)
+    return path

@@ -1,0 +1,279 @@
+"""``usdretarget pose SHOT --time T --set NAME=VALUE ...``: posing completion written to the shot's posing layer.
+
+The model is the shot's trained one: the model layer its graph writes (or reuses), read back only when it is
+current (trained on the shot's present inputs); otherwise exit 2 asking for ``usdretarget run SHOT`` first. The
+poses go to ``SHOT_posing.usda`` (:mod:`usdretarget.usd.posing_layer`); the shot's layers and the ``--from-keys``
+layer are only read.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from usdretarget.errors import InputError
+
+log = logging.getLogger("usdretarget.commands.pose")
+
+MODEL_TYPES = ("GenerativeModel", "SGPLVMModel", "RetargetModel")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "pose",
+        help="complete a pose from a few given parameters and write it to the shot's posing layer",
+        description=(
+            "Complete every other parameter of the character at time code T from the shot's trained model "
+            "(the model layer its graph writes; run `usdretarget run SHOT` first) and write the full pose at T "
+            "to SHOT_posing.usda beside the shot (or --posing FILE), a layer usdretarget owns and composes over "
+            "the shot strongest; the shot's own layers are never edited. Given values are kept exactly, the "
+            "others stay inside the ranges seen in training. Poses at other times accumulate; --clear T removes "
+            "one. --from-keys LAYER completes every frame the animator keyed in LAYER (read only). Prints the "
+            "pose(s) as name = value (* marks a given value). Exit code 0 done, 2 bad input (nothing written)."
+        ),
+    )
+    p.add_argument("shot", metavar="SHOT", help="the shot's root layer (.usda/.usd)")
+    p.add_argument("--time", type=str, metavar="T", help="time code of the pose")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="a given parameter value (parameter units); repeat for several")
+    p.add_argument("--from-keys", metavar="LAYER",
+                   help="a layer holding the animator's keys on the character's animation: complete every keyed "
+                        "frame with its own keyed parameters")
+    p.add_argument("--clear", action="append", default=[], metavar="T", help="remove the pose at time code T")
+    p.add_argument("--graph", metavar="PATH", help="RetargetGraph prim path or graph file (as for run)")
+    p.add_argument("--out", metavar="DIR", help="the output folder the run used (where its model layer is)")
+    p.add_argument("--posing", metavar="FILE", help="posing layer (default SHOT_posing.usda beside the shot)")
+    p.add_argument("--json", action="store_true", help="print the written poses as JSON")
+    p.set_defaults(func=run)
+
+
+# ------------------------------------------------------------------------------------------------ arguments
+def parse_time(text: str, option: str) -> float:
+    try:
+        t = float(text)
+    except (TypeError, ValueError):
+        raise InputError(f"{option} {text!r}: not a time code (a number)") from None
+    if not math.isfinite(t):
+        raise InputError(f"{option} {text!r}: not a finite time code")
+    return t
+
+
+def parse_sets(items, names) -> dict[str, float]:
+    """{name: value} of ``--set NAME=VALUE`` items; InputError naming an unknown parameter or a bad value."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--set {item!r}: expected NAME=VALUE")
+        if name not in names:
+            raise InputError(f"--set {item!r}: {name!r} is not a parameter of the character "
+                             f"(parameters: {', '.join(names)})")
+        try:
+            value = float(text)
+        except ValueError:
+            raise InputError(f"--set {item!r}: value {text.strip()!r} of {name} is not a number") from None
+        if not math.isfinite(value):
+            raise InputError(f"--set {item!r}: value of {name} is not finite")
+        if name in out and out[name] != value:
+            raise InputError(f"--set: {name} given twice ({out[name]:g} and {value:g})")
+        out[name] = value
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ the model
+def shot_model(shot: Path, *, graph: str | None = None, out_dir=None):
+    """(stage, fitted estimator, CharacterSpec) of the shot's graph, the model read from its model layer.
+
+    InputError (exit 2) when the model layer is missing or was trained on other inputs than the shot's present
+    ones: ``usdretarget run SHOT`` trains it (posing never trains silently)."""
+    from usdretarget.graph.build import validate_graph
+    from usdretarget.graph.evaluate import EvalContext, _Evaluation
+    from usdretarget.graph.output_files import place_output_files
+    from usdretarget.graph.registry import default_registry
+    from usdretarget.graph.usd_graph import read_graph
+    from usdretarget.usd.graph_scene import check_scene
+    from usdretarget.usd.model_store import stale_reason
+    from usdretarget.usd.shot import open_shot
+
+    if not shot.is_file():
+        raise InputError(f"{shot}: shot not found" if not shot.exists() else f"{shot}: not a shot file")
+    folder = Path(out_dir) if out_dir is not None else shot.parent
+    stage, graph_path = open_shot(shot, graph)
+    g = validate_graph(read_graph(stage, graph_path), default_registry())
+    check_scene(stage, g)
+    output_files = place_output_files(g, folder, shot.stem)
+    ctx = EvalContext(stage=stage, output=None, out_dir=str(folder), progress=False, cache={}, commit_models=False)
+    ctx.info["shot_dir"] = str(shot.resolve().parent)
+    ev = _Evaluation(g, ctx)
+    ev.compute_keys()
+    ev.check()
+    character = next((out[p.name] for path in ev.order if path in ev.results
+                      for p in g.nodes[path]["cls"].outputs if p.type == "CharacterSpec"
+                      for out in [ev.results[path]]), None)
+    if character is None:
+        raise InputError(f"{shot}: graph {graph_path} reads no character (no CharacterSpec output)")
+    trainers = [p for p in ev.order if any(o.type in MODEL_TYPES for o in g.nodes[p]["cls"].outputs)
+                and not any(set(i.type.split("|")) & set(MODEL_TYPES) for i in g.nodes[p]["cls"].inputs)]
+    if not trainers:
+        raise InputError(f"{shot}: graph {graph_path} has no node that trains or loads a model")
+    path = trainers[-1]
+    cls = g.nodes[path]["cls"]
+    files = [f for k, f in output_files.items() if k.rsplit(".inputs:", 1)[0] == path]
+    if files:  # a training node: its model layer must be current
+        out = g.nodes[path]["node"].lookup(ctx, ev.keys[path], **ev.inputs_of(path, None))
+        if out is None:
+            why = stale_reason(files[0], ev.keys[path], cls.type_name, cls.version) if files[0].is_file() else \
+                f"{files[0]} does not exist"
+            raise InputError(f"{shot}: no current model for posing ({why or f'{files[0]} is not a model layer'}); "
+                             f"run `usdretarget run {shot.name}` first")
+    else:  # a model loader (LoadModel), or a trainer keeping its model in memory: evaluated as a run would
+        out = ev.get(path)
+    model = next(v for o, v in out.items() if o in {p.name for p in cls.outputs
+                                                     if p.type in MODEL_TYPES})
+    names = tuple(model.target_names_ or ())
+    missing = [n for n in character.names if n not in names]
+    if missing:
+        raise InputError(f"{shot}: the model ({path}) has no parameters {missing} of the character")
+    return stage, model, character
+
+
+def complete(model, character, given: dict[str, float]) -> dict[str, float]:
+    """{parameter: value} of the whole character: ``given`` kept exactly, the rest completed by ``model``."""
+    names = tuple(model.target_names_)
+    known = np.zeros(len(names), dtype=bool)
+    values = np.zeros(len(names))
+    for n, v in given.items():
+        known[names.index(n)] = True
+        values[names.index(n)] = v
+    try:
+        y = model.complete_pose(values, known)
+    except ValueError as exc:
+        raise InputError(f"posing completion: {exc}") from None
+    out = {n: float(y[names.index(n)]) for n in character.names}
+    out.update(given)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ keys
+def read_keys(path: Path, anim_path: str, names, blend_shapes) -> dict[float, dict[str, float]]:
+    """{time: {name: value}} of the animator's keys in the layer at ``path`` (read only) on ``anim_path``: time
+    samples of attributes named after parameters, and ``blendShapeWeights`` samples (their elements named by
+    that layer's ``blendShapes`` on the prim, else the character's). InputError when none is found."""
+    from pxr import Sdf
+
+    from usdretarget.usd.output import open_layer
+
+    layer = open_layer(path, what="keys layer")
+    spec = layer.GetPrimAtPath(Sdf.Path(anim_path))
+    if spec is None:
+        raise InputError(f"{path}: no keys on the character's animation {anim_path} (no prim spec there)")
+    keys: dict[float, dict[str, float]] = {}
+    for attr in spec.attributes:
+        if attr.name == "blendShapeWeights":
+            shapes = spec.attributes.get("blendShapes")
+            order = [str(n) for n in shapes.default] if shapes is not None and shapes.default else list(blend_shapes)
+            for t in layer.ListTimeSamplesForPath(attr.path):
+                v = np.asarray(layer.QueryTimeSample(attr.path, t), dtype=np.float64)
+                if v.size != len(order):
+                    raise InputError(f"{path}: {attr.path} has {v.size} values at time {t:g}, blendShapes "
+                                     f"names {len(order)}")
+                for n, w in zip(order, v):
+                    if n not in names:
+                        raise InputError(f"{path}: {attr.path} keys {n!r}, not a parameter of the character")
+                    keys.setdefault(float(t), {})[n] = float(w)
+        elif attr.name in names:
+            for t in layer.ListTimeSamplesForPath(attr.path):
+                v = layer.QueryTimeSample(attr.path, t)
+                try:
+                    value = float(v)
+                except (TypeError, ValueError):
+                    raise InputError(f"{path}: {attr.path} at time {t:g} is not a number") from None
+                keys.setdefault(float(t), {})[attr.name] = value
+    if not keys:
+        raise InputError(f"{path}: no time-sampled keys of the character's parameters on {anim_path}")
+    for t, vals in keys.items():
+        bad = [n for n, v in vals.items() if not math.isfinite(v)]
+        if bad:
+            raise InputError(f"{path}: key of {bad[0]} at time {t:g} is not finite")
+    return dict(sorted(keys.items()))
+
+
+# ------------------------------------------------------------------------------------------------ command
+def run(args) -> int:
+    from pxr import Sdf
+
+    from usdretarget.usd.posing_layer import PosingLayer, check_pose_time
+    from usdretarget.usd.rigs import resolve_animation
+
+    shot = Path(args.shot)
+    if not (args.set or args.from_keys or args.clear):
+        raise InputError("usdretarget pose: give --time T with --set NAME=VALUE, --from-keys LAYER or --clear T")
+    if args.set and args.time is None:
+        raise InputError("--set needs --time T (the time code of the pose)")
+    if args.time is not None and not args.set:
+        raise InputError("--time needs at least one --set NAME=VALUE")
+    clears = [parse_time(t, "--clear") for t in args.clear]
+    stage, model, character = shot_model(shot, graph=args.graph, out_dir=args.out)
+    start, end = float(stage.GetStartTimeCode()), float(stage.GetEndTimeCode())
+    names = character.names
+    anim_prim = resolve_animation(stage, character.anim_path)
+    if anim_prim is None:
+        raise InputError(f"{shot}: the character's animation {character.anim_path} is not a SkelAnimation of the "
+                         "shot; posing writes onto the character's own SkelAnimation")
+    anim_path = str(anim_prim.GetPath())
+    shapes = [str(n) for n in (anim_prim.GetAttribute("blendShapes").Get() or [])]
+    shapes = [n for n in shapes if n in character.blend_shapes] if set(shapes) >= set(character.blend_shapes) else None
+    if shapes is None:
+        raise InputError(f"{shot}: {anim_path}.blendShapes does not name every blend shape of the character")
+    extras = {}
+    for n in character.extras:
+        attr = anim_prim.GetAttribute(n)
+        extras[n] = attr.GetTypeName() if attr else Sdf.ValueTypeNames.Float
+
+    requests: dict[float, dict[str, float]] = {}
+    if args.set:
+        t = check_pose_time(parse_time(args.time, "--time"), start, end, f"{shot}: --time")
+        requests[t] = parse_sets(args.set, names)
+    if args.from_keys:
+        keys_path = Path(args.from_keys)
+        if not keys_path.is_file():
+            raise InputError(f"{keys_path}: keys layer not found")
+        for t, given in read_keys(keys_path, anim_path, names, shapes).items():
+            check_pose_time(t, start, end, f"{keys_path}: key")
+            if t in requests:
+                raise InputError(f"{keys_path}: time {t:g} is keyed and also given with --time/--set")
+            requests[t] = given
+    posing = PosingLayer(shot, stage.GetRootLayer(), posing_path=args.posing)
+    for t in clears:
+        posing.clear(t)
+    written = {}
+    for t, given in sorted(requests.items()):
+        pose = complete(model, character, given)
+        posing.set_pose(anim_path, t, pose, blend_shapes=shapes, extras=extras, given=list(given))
+        written[t] = (pose, list(given))
+    out = posing.save()
+    _print(written, clears, args)
+    if out is not None:
+        log.info("%s: %d pose(s) written, %d cleared (%s)", out, len(written), len(clears), anim_path)
+    return 0
+
+
+def _print(written, clears, args) -> None:
+    if args.json:
+        json.dump({"poses": [{"time": t, "values": pose, "given": given} for t, (pose, given) in written.items()],
+                   "cleared": clears}, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return
+    for t in clears:
+        print(f"cleared time {t:g}")
+    for t, (pose, given) in written.items():
+        print(f"time {t:g}")
+        width = max(len(n) for n in pose)
+        for n, v in pose.items():
+            print(f"  {n:<{width}} = {v:.6g}{'  *' if n in given else ''}")
