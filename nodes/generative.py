@@ -272,23 +272,28 @@ class GenerativeTargetMap(Node):
 class GenerativeCompletePose(Node):
     type_name = "GenerativeCompletePose"
     version = 1
-    doc = "Posing completion: the pose prior conditioned on the parameters the animator fixed, inside the seen range."
+    doc = ("Posing completion: the pose prior conditioned on the parameters the animator fixed, inside the seen "
+           "range; at time code ``time``, written to the shot's posing layer when ``character`` is connected.")
+    writes_output = True
     inputs = (
         model_input(GENERATIVE_MODEL),
         Port("knownNames", "token[]", (), doc="parameters the animator fixed"),
         Port("knownValues", "double[]", (), doc="their values (parameter units), same order"),
+        Port("time", "double", None, doc="time code of the pose (default: the stage's start time code)"),
+        Port("character", "CharacterSpec", doc="when connected: write the pose at ``time`` to the posing layer"),
     )
-    outputs = (Port("pose", "ParameterTrack", doc="one row: every parameter (known ones kept exactly)"),)
+    outputs = (Port("pose", "ParameterTrack", doc="one row at ``time``: every parameter (known ones kept exactly)"),)
 
     check = CompletePose.check
+    write = CompletePose.write
 
-    def compute(self, ctx, model, knownNames, knownValues):
+    def compute(self, ctx, model, knownNames, knownValues, time=None, character=None):
         from usdretarget.usd.rigs import ParameterTrack
 
         model = check_model(model, "generative", self.prim_path)
         values, known = known_pose(model, knownNames, knownValues, self.prim_path)
         y = model.complete_pose(values, known)
-        t = ctx.stage.GetStartTimeCode() if ctx.stage is not None else 0.0
+        t = CompletePose.pose_time(ctx, time)
         return {"pose": ParameterTrack(tuple(model.target_names_ or ()), y[None], [t])}
 
 

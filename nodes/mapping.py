@@ -135,18 +135,29 @@ class TargetMap(Node):
 class CompletePose(Node):
     type_name = "CompletePose"
     version = 1
-    doc = "Posing completion: the animator fixes a few parameters, the model proposes the rest."
+    doc = ("Posing completion: the animator fixes a few parameters, the model proposes the rest; the pose is at "
+           "time code ``time``, and with ``character`` connected it is written to the shot's posing layer "
+           "(SHOT_posing.usda, strongest), never into the run's output where the main writer would overwrite it.")
+    writes_output = True
     inputs = (
         model_input(SGPLVM_MODEL),
         Port("knownNames", "token[]", (), doc="parameters the animator fixed"),
         Port("knownValues", "double[]", (), doc="their values (parameter units), same order"),
         Port("logvarWeight", "double", 1.0, doc="weight of the predictive log-variance term"),
+        Port("time", "double", None, doc="time code of the pose (default: the stage's start time code)"),
+        Port("character", "CharacterSpec", doc="when connected: write the pose at ``time`` to the posing layer"),
     )
-    outputs = (Port("pose", "ParameterTrack", doc="one row: every parameter (known ones kept exactly)"),)
+    outputs = (Port("pose", "ParameterTrack", doc="one row at ``time``: every parameter (known ones kept exactly)"),)
 
     def check(self, ctx, inputs):
         """knownNames/knownValues agree in length and name parameters of the model (or of the character it is
-        trained on), before anything computes."""
+        trained on), and ``time`` lies in the shot, before anything computes."""
+        time = inputs.get("time")
+        if time is not None and ctx.stage is not None:
+            from usdretarget.usd.posing_layer import check_pose_time
+
+            check_pose_time(time, ctx.stage.GetStartTimeCode(), ctx.stage.GetEndTimeCode(),
+                            f"{self.prim_path}.inputs:time")
         if inputs.get("knownNames") is None or inputs.get("knownValues") is None:
             return  # connected to a node that has not run yet: checked in compute
         names, values = list(inputs["knownNames"]), np.asarray(inputs["knownValues"], float).reshape(-1)
@@ -164,7 +175,14 @@ class CompletePose(Node):
             raise InputError(f"{self.prim_path}.inputs:knownNames: {unknown} are not parameters of the model "
                              f"(parameters: {', '.join(params)})")
 
-    def compute(self, ctx, model, knownNames, knownValues, logvarWeight):
+    @staticmethod
+    def pose_time(ctx, time) -> float:
+        """The pose's time code: ``time``, else the stage's start time code (0 without a stage)."""
+        if time is not None:
+            return float(time)
+        return ctx.stage.GetStartTimeCode() if ctx.stage is not None else 0.0
+
+    def compute(self, ctx, model, knownNames, knownValues, logvarWeight=1.0, time=None, character=None):
         from usdretarget.usd.rigs import ParameterTrack
 
         model = check_model(model, "sgplvm", self.prim_path)
@@ -173,8 +191,36 @@ class CompletePose(Node):
             y = model.complete_pose(values, known, logvar_weight=float(logvarWeight))
         except ValueError as exc:
             raise InputError(f"{self.prim_path}: {exc}") from None
-        t = ctx.stage.GetStartTimeCode() if ctx.stage is not None else 0.0
-        return {"pose": ParameterTrack(tuple(model.target_names_ or ()), y[None], [t])}
+        return {"pose": ParameterTrack(tuple(model.target_names_ or ()), y[None], [self.pose_time(ctx, time)])}
+
+    def write(self, ctx, outputs, **inputs):
+        """With ``character`` connected: the pose into the shot's posing layer (atomic; the shot's layers and
+        the run's output layers are not touched)."""
+        character = inputs.get("character")
+        if character is None or ctx.stage is None or not ctx.stage.GetRootLayer().realPath:
+            return
+        from pathlib import Path
+
+        from usdretarget.usd.posing_layer import PosingLayer
+        from usdretarget.usd.rigs import resolve_animation
+
+        pose = outputs["pose"]
+        anim = resolve_animation(ctx.stage, character.anim_path)
+        if anim is None:
+            raise InputError(f"{self.prim_path}: {character.anim_path} is not a SkelAnimation of the shot; the "
+                             "posing layer writes onto the character's own SkelAnimation")
+        from pxr import Sdf
+
+        shapes = [str(n) for n in (anim.GetAttribute("blendShapes").Get() or []) if str(n) in character.blend_shapes]
+        extras = {n: (anim.GetAttribute(n).GetTypeName() if anim.GetAttribute(n) else Sdf.ValueTypeNames.Float)
+                  for n in character.extras}
+        values = {n: float(v) for n, v in zip(pose.names, pose.values[0])}
+        shot = Path(ctx.stage.GetRootLayer().realPath)
+        layer = PosingLayer(shot, ctx.stage.GetRootLayer())
+        layer.set_pose(str(anim.GetPath()), float(pose.times[0]), values, blend_shapes=shapes, extras=extras,
+                       given=list(inputs.get("knownNames") or ()))
+        path = layer.save()
+        ctx.report("written", [f"{anim.GetPath()} pose at {float(pose.times[0]):g} ({path.name}, posing layer)"])
 
 
 class WriteAnimation(Node):
