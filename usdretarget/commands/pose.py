@@ -48,7 +48,9 @@ def register(subparsers) -> None:
     p.add_argument("--graph", metavar="PATH", help="RetargetGraph prim path or graph file (as for run)")
     p.add_argument("--out", metavar="DIR", help="the output folder the run used (where its model layer is)")
     p.add_argument("--posing", metavar="FILE", help="posing layer (default SHOT_posing.usda beside the shot)")
-    p.add_argument("--json", action="store_true", help="print the written poses as JSON")
+    p.add_argument("--list", action="store_true",
+                   help="print the poses of the posing layer as the composed shot shows them (nothing written)")
+    p.add_argument("--json", action="store_true", help="print the written (or listed) poses as JSON")
     p.set_defaults(func=run)
 
 
@@ -212,6 +214,10 @@ def run(args) -> int:
     from usdretarget.usd.rigs import resolve_animation
 
     shot = Path(args.shot)
+    if args.list:
+        if args.set or args.from_keys or args.clear or args.time is not None:
+            raise InputError("--list only reads; it takes no --time, --set, --from-keys or --clear")
+        return list_poses(shot, args)
     if not (args.set or args.from_keys or args.clear):
         raise InputError("usdretarget pose: give --time T with --set NAME=VALUE, --from-keys LAYER or --clear T")
     if args.set and args.time is None:
@@ -261,6 +267,39 @@ def run(args) -> int:
     _print(written, clears, args)
     if out is not None:
         log.info("%s: %d pose(s) written, %d cleared (%s)", out, len(written), len(clears), anim_path)
+    return 0
+
+
+def composed_poses(shot: Path, posing_path=None) -> dict[float, tuple[dict[str, float], list[str]]]:
+    """{time: ({parameter: value}, given names)} of every posed time, read from the shot with its posing layer
+    composed strongest (:func:`usdretarget.usd.layer_stack.add_posing_layer`): what the composed stage shows."""
+    from usdretarget.usd.layer_stack import add_posing_layer
+    from usdretarget.usd.output import open_layer, open_stage
+    from usdretarget.usd.posing_layer import PosingLayer, posing_layer_path
+
+    path = Path(posing_path) if posing_path else posing_layer_path(shot)
+    if not path.is_file():
+        raise InputError(f"{path}: no posing layer (nothing posed yet; see usdretarget pose --help)")
+    stage = open_stage(shot, what="shot")
+    add_posing_layer(stage, shot, posing=path)
+    out = {}
+    for anim_path, per in PosingLayer(shot, open_layer(shot, what="shot"), posing_path=path).poses().items():
+        prim = stage.GetPrimAtPath(anim_path)
+        shapes = [str(n) for n in (prim.GetAttribute("blendShapes").Get() or [])] if prim else []
+        for t, rec in per.items():
+            values = {}
+            weights = prim.GetAttribute("blendShapeWeights").Get(t) if prim else None
+            if weights is not None:
+                values.update({n: float(w) for n, w in zip(shapes, weights) if n in rec["values"]})
+            for n in rec["values"]:
+                if n not in values and prim and prim.GetAttribute(n):
+                    values[n] = float(prim.GetAttribute(n).Get(t))
+            out[t] = ({n: values[n] for n in rec["values"] if n in values}, rec["given"])
+    return dict(sorted(out.items()))
+
+
+def list_poses(shot: Path, args) -> int:
+    _print(composed_poses(shot, args.posing), [], args)
     return 0
 
 
