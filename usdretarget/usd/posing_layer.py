@@ -183,6 +183,7 @@ class PosingLayer:
             posed = dict(spec.customData[POSED_KEY])
             if key not in posed:
                 continue
+            path = spec.path
             with Sdf.ChangeBlock():
                 for attr in list(spec.attributes):
                     if attr.name != "blendShapes" and self.layer.QueryTimeSample(attr.path, float(time)) is not None:
@@ -192,10 +193,10 @@ class PosingLayer:
                 data[POSED_KEY] = posed
                 spec.customData = data
                 if not posed:  # nothing posed left on this animation: drop its over entirely
-                    parent = self.layer.GetPrimAtPath(spec.path.GetParentPath()) or self.layer.pseudoRoot
-                    del parent.nameChildren[spec.path.name]
-                    self._prune(spec.path.GetParentPath())
-            done.append(str(spec.path))
+                    parent = self.layer.GetPrimAtPath(path.GetParentPath()) or self.layer.pseudoRoot
+                    del parent.nameChildren[path.name]
+                    self._prune(path.GetParentPath())
+            done.append(str(path))
         if not done:
             times = sorted({float(t) for s in self._anim_specs() for t in s.customData[POSED_KEY]})
             raise InputError(f"{self.path}: no pose at time {float(time):g} (posed times: "

@@ -6,7 +6,8 @@ The animator fixes a few target parameters ỹ_O (normalised units); we minimise
 
 (w = ``logvar_weight``, 1 in the paper's form) from the latents of the Y training rows nearest to ỹ on O (a few
 starts, the best kept), with the same damped Fisher-scoring solver as the source mapping.  The output is
-μ_Y(z*) for the free parameters and exactly the given values for the fixed ones.
+μ_Y(z*) for the free parameters, each clipped to the range of its training values (the seen range), and exactly
+the given values for the fixed ones.
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ __all__ = ["complete_pose", "PoseCompletion", "posing_objective"]
 
 @dataclass
 class PoseCompletion:
-    """y (dy_a,) completed normalised pose (given values kept exactly); z (dz,) its latent; var σ_Y²(z);
-    energy the objective at z."""
+    """y (dy_a,) completed normalised pose (given values kept exactly, the others inside their seen range);
+    z (dz,) its latent; var σ_Y²(z); energy the objective at z."""
 
     y: np.ndarray
     z: np.ndarray
@@ -84,5 +85,5 @@ def complete_pose(model, values_n, known, *, logvar_weight: float = 1.0, n_start
             z = Zs[int(np.argmin(Fs))]
         mu, s, _, _ = gp.mean_var(z[None])
         F = frame_objective(gp, z[None], v[None], np.where(known, np.inf, 0.0)[None], a, want=0)
-    y = np.where(known, v, mu[0])
+    y = np.where(known, v, np.clip(mu[0], gp.D.min(axis=0), gp.D.max(axis=0)))  # free ones: inside the seen range
     return PoseCompletion(y=y, z=z, var=float(s[0]), energy=float(F[0]))
