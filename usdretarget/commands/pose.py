@@ -33,8 +33,9 @@ def register(subparsers) -> None:
             "to SHOT_posing.usda beside the shot (or --posing FILE), a layer usdretarget owns and composes over "
             "the shot strongest; the shot's own layers are never edited. Given values are kept exactly, the "
             "others stay inside the ranges seen in training. Poses at other times accumulate; --clear T removes "
-            "one. --from-keys LAYER completes every frame the animator keyed in LAYER (read only). Prints the "
-            "pose(s) as name = value (* marks a given value). Exit code 0 done, 2 bad input (nothing written)."
+            "one. --from-keys LAYER completes every frame the animator keyed in LAYER (read only); --list prints the "
+            "posed times. Prints the pose(s) as name = value (* marks a given value). A missing or stale model "
+            "layer, an unknown parameter, a bad value or a time outside the shot: exit code 2, nothing written."
         ),
     )
     p.add_argument("shot", metavar="SHOT", help="the shot's root layer (.usda/.usd)")
