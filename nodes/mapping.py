@@ -216,7 +216,8 @@ class CompletePose(Node):
                   for n in character.extras}
         values = {n: float(v) for n, v in zip(pose.names, pose.values[0])}
         shot = Path(ctx.stage.GetRootLayer().realPath)
-        layer = PosingLayer(shot, ctx.stage.GetRootLayer())
+        layer = PosingLayer(shot, ctx.stage.GetRootLayer(), out_dir=ctx.out_dir)  # merged with the output on
+        # disk now, and again into the new output when the run commits it (usdretarget.usd.posing_layer.refresh_posing)
         layer.set_pose(str(anim.GetPath()), float(pose.times[0]), values, blend_shapes=shapes, extras=extras,
                        given=list(inputs.get("knownNames") or ()))
         path = layer.save()

@@ -43,10 +43,13 @@ def test_pose_node_writes_its_time_to_the_posing_layer(tmp_path, capsys):
     posing = Sdf.Layer.FindOrOpen(str(shot.parent / "shot_posing.usda"))
     assert posing.customLayerData["usdretarget:posingFor"] == "shot.usda"
     jaw = Sdf.Path("/Character/Anim.jawRotate")
-    assert posing.ListTimeSamplesForPath(jaw) == [30.0] and posing.QueryTimeSample(jaw, 30) == 13.0
     # the run's own output keeps the retargeted value at 30 (the pose is not in it) ...
     generated = Sdf.Layer.FindOrOpen(str(shot.parent / "shot_retarget.usdc"))
     assert generated.QueryTimeSample(jaw, 30) != pytest.approx(13.0)
+    # ... the posing layer holds the output's curve (committed after the node wrote) with 30 replaced ...
+    times = generated.ListTimeSamplesForPath(jaw)
+    assert posing.ListTimeSamplesForPath(jaw) == times and posing.QueryTimeSample(jaw, 30) == 13.0
+    assert all(posing.QueryTimeSample(jaw, t) == generated.QueryTimeSample(jaw, t) for t in times if t != 30)
     # ... and with the posing layer composed over it the pose wins
     from usdretarget.usd.layer_stack import add_posing_layer
 

@@ -53,7 +53,7 @@ def test_new_layer_stamped_with_the_shot_time(shot):
     assert is_posing_layer(saved) and saved.customLayerData["usdretarget:posingFor"] == "take.usda"
     assert saved.timeCodesPerSecond == 30 and saved.startTimeCode == 1 and saved.endTimeCode == 100
     assert _edit(shot).poses() == {ANIM: {10.0: {"values": {"a": 0.5, "b": 0.25, "c": 0.0, "jaw": 3.0},
-                                                 "given": ["a"]}}}
+                                                 "given": ["a"], "given_values": {"a": 0.5}}}}
     assert layer.save() is None  # nothing changed since
 
 
@@ -87,7 +87,13 @@ def test_strongest_session_sublayer(shot, tmp_path):
     assert stage.GetPrimAtPath(ANIM).GetAttribute("blendShapeWeights").Get(50)[0] == pytest.approx(0.1)
     assert add_posing_layer(stage, shot) == posing_layer_path(shot)
     assert stage.GetSessionLayer().subLayerPaths[0].endswith("take_posing.usda")
-    assert stage.GetPrimAtPath(ANIM).GetAttribute("blendShapeWeights").Get(50)[0] == pytest.approx(0.9)
+    w = stage.GetPrimAtPath(ANIM).GetAttribute("blendShapeWeights")
+    assert w.Get(50)[0] == pytest.approx(0.9)
+    # merged: the shot's samples kept elsewhere, the pose inserted/replaced at its time
+    assert w.GetTimeSamples() == [1.0, 50.0, 100.0]
+    assert list(w.Get(1)) == pytest.approx([0.1, 0.2, 0.3]) and list(w.Get(100)) == pytest.approx([0.1, 0.2, 0.3])
+    jaw = stage.GetPrimAtPath(ANIM).GetAttribute("jaw")
+    assert jaw.GetTimeSamples() == [1.0, 50.0] and jaw.Get(1) == 1.0 and jaw.Get(50) == 3.0
     assert add_posing_layer(stage, shot) is None
     assert add_posing_layer(Usd.Stage.Open(str(shot)), tmp_path / "none.usda") is None  # no posing layer
 

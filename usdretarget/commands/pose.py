@@ -256,7 +256,7 @@ def run(args) -> int:
             if t in requests:
                 raise InputError(f"{keys_path}: time {t:g} is keyed and also given with --time/--set")
             requests[t] = given
-    posing = PosingLayer(shot, stage.GetRootLayer(), posing_path=args.posing)
+    posing = PosingLayer(shot, stage.GetRootLayer(), posing_path=args.posing, out_dir=args.out)
     for t in clears:
         posing.clear(t)
     written = {}
@@ -271,9 +271,10 @@ def run(args) -> int:
     return 0
 
 
-def composed_poses(shot: Path, posing_path=None) -> dict[float, tuple[dict[str, float], list[str]]]:
-    """{time: ({parameter: value}, given names)} of every posed time, read from the shot with its posing layer
-    composed strongest (:func:`usdretarget.usd.layer_stack.add_posing_layer`): what the composed stage shows."""
+def composed_poses(shot: Path, posing_path=None, out_dir=None) -> dict[float, tuple[dict[str, float], list[str]]]:
+    """{time: ({parameter: value}, given names)} of every posed time, read from the run's output (else the shot)
+    with the posing layer composed strongest (:func:`usdretarget.usd.layer_stack.add_posing_layer`): what the
+    composed stage shows."""
     from usdretarget.usd.layer_stack import add_posing_layer
     from usdretarget.usd.output import open_layer, open_stage
     from usdretarget.usd.posing_layer import PosingLayer, posing_layer_path
@@ -281,10 +282,11 @@ def composed_poses(shot: Path, posing_path=None) -> dict[float, tuple[dict[str, 
     path = Path(posing_path) if posing_path else posing_layer_path(shot)
     if not path.is_file():
         raise InputError(f"{path}: no posing layer (nothing posed yet; see usdretarget pose --help)")
-    stage = open_stage(shot, what="shot")
+    record = PosingLayer(shot, open_layer(shot, what="shot"), posing_path=path, out_dir=out_dir)
+    stage = open_stage(record.base_path(), what="retargeted shot")
     add_posing_layer(stage, shot, posing=path)
     out = {}
-    for anim_path, per in PosingLayer(shot, open_layer(shot, what="shot"), posing_path=path).poses().items():
+    for anim_path, per in record.poses().items():
         prim = stage.GetPrimAtPath(anim_path)
         shapes = [str(n) for n in (prim.GetAttribute("blendShapes").Get() or [])] if prim else []
         for t, rec in per.items():
@@ -300,7 +302,7 @@ def composed_poses(shot: Path, posing_path=None) -> dict[float, tuple[dict[str, 
 
 
 def list_poses(shot: Path, args) -> int:
-    _print(composed_poses(shot, args.posing), [], args)
+    _print(composed_poses(shot, args.posing, args.out), [], args)
     return 0
 
 

@@ -117,6 +117,9 @@ def _commit(out, ctx: EvalContext, provenance: dict) -> tuple[Path, Path]:
         if models is not None:
             models.discard()
         raise
+    from usdretarget.usd.posing_layer import refresh_posing
+
+    refresh_posing(out.shot_path, out.out_dir)  # poses merged into the new output's curves (one atomic save)
     return Path(generated), Path(root)
 
 

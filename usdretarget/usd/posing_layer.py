@@ -1,17 +1,20 @@
-"""The posing layer: full character poses completed by ``usdretarget pose``, in a layer usdretarget owns.
+"""The posing layer: poses completed by ``usdretarget pose``, merged into the retargeted curves, in a layer
+usdretarget owns.
 
 * The poses of shot ``SHOT.usda`` live in ``SHOT_posing.usda`` beside it (:func:`posing_layer_path`), stamped
   ``customLayerData usdretarget:posingFor = "SHOT.usda"`` (:data:`POSING_KEY`). Only a new file or a layer so
   stamped is ever written (never the shot's layers, the labels layer, an output or model layer, a user file);
   every save is atomic (a temporary file renamed into place), so a killed writer leaves the old layer whole.
-* A pose at time code T is one time sample at T of every parameter of the character: ``blendShapeWeights`` of
-  the character's SkelAnimation (every blend shape, in its ``blendShapes`` order) and each extra control
-  attribute (e.g. ``jawRotate``) on that prim. The names the animator gave at T are recorded in the prim's
-  ``customData["usdretargetPosed"]`` ({"T": [names]}), so a listing can tell given from completed values.
-* It is composed strongest, like the labels layer (:func:`usdretarget.usd.layer_stack.add_posing_layer`: a
-  session sublayer in front of every other one). USD takes an attribute's time samples whole from the strongest
-  layer that has any, so where the posing layer is composed the posed attributes follow the posed keys
-  (interpolated between them), and nothing a run writes in its output layers can overwrite them.
+* The record: the character's SkelAnimation over carries ``customData["usdretargetPoses"]`` (:data:`RECORD_KEY`),
+  ``{"T": {"given": {name: value}, "pose": {name: value}}}``: per posed time code, the values the animator gave
+  and the completed pose (every parameter, parameter units).
+* The merged curves: for each posed attribute (``blendShapeWeights``, each extra control such as ``jawRotate``)
+  the layer holds the time samples of the *base* (the run's output composed over the shot, ``SHOT_retargeted.usda``
+  in the output folder, or the shot itself before any run) with the posed times replaced (inserted where the base
+  has no sample). USD takes an attribute's samples whole from the strongest layer that has any, so composed
+  strongest (:func:`usdretarget.usd.layer_stack.add_posing_layer`) the animation is the retargeted curve except
+  at the posed times. Every save rebuilds the curves from the record and the base (:meth:`PosingLayer.save`);
+  ``run`` calls :func:`refresh_posing` after committing its output, so the curves follow each new output.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
-from pxr import Sdf, Vt
+from pxr import Sdf, Usd, Vt
 
 from usdretarget.errors import InputError
 
@@ -30,7 +33,7 @@ log = logging.getLogger("usdretarget.usd.posing_layer")
 
 POSING_SUFFIX = "_posing.usda"
 POSING_KEY = "usdretarget:posingFor"
-POSED_KEY = "usdretargetPosed"  # prim customData: {"time": [given names]}
+RECORD_KEY = "usdretargetPoses"  # prim customData: {"T": {"given": {name: value}, "pose": {name: value}}}
 
 
 def posing_layer_path(shot_path: str | Path) -> Path:
@@ -65,16 +68,19 @@ def check_pose_time(time: float, start: float, end: float, where: str) -> float:
 class PosingLayer:
     """Read and edit the posing layer of one shot; changes reach the disk only at :meth:`save` (atomic).
 
-    ``PosingLayer(shot_path, stage_layer, posing_path=None)``: ``stage_layer`` is the shot's root layer (its time
-    metadata is copied into a new posing layer). ``posing_path`` must be a new ``.usda`` file or a posing layer
-    usdretarget wrote (InputError otherwise, nothing written).
+    ``PosingLayer(shot_path, shot_root, posing_path=None, out_dir=None)``: ``shot_root`` is the shot's root layer
+    (its time metadata is copied into a new posing layer). ``posing_path`` must be a new ``.usda`` file or a
+    posing layer usdretarget wrote (InputError otherwise, nothing written). ``out_dir`` is the run's output
+    folder (default the shot's): its ``SHOT_retargeted.usda`` is the base the curves are merged into.
     """
 
-    def __init__(self, shot_path: str | Path, shot_root: Sdf.Layer, *, posing_path: str | Path | None = None):
+    def __init__(self, shot_path: str | Path, shot_root: Sdf.Layer, *, posing_path: str | Path | None = None,
+                 out_dir: str | Path | None = None):
         from usdretarget.usd.output import copy_stage_metadata, open_layer
         from usdretarget.usd.safe_files import check_replaceable
 
         self.shot_path = Path(shot_path)
+        self.out_dir = Path(out_dir) if out_dir is not None else self.shot_path.parent
         self.path = Path(posing_path) if posing_path else posing_layer_path(self.shot_path)
         if self.path.resolve() == self.shot_path.resolve():
             raise InputError(f"{self.path}: the posing layer cannot be the shot itself")
@@ -97,8 +103,9 @@ class PosingLayer:
         else:
             copy_stage_metadata(shot_root, self.layer, include_default_prim=False, anchor=self.shot_path)
             self.layer.documentation = (
-                f"Poses completed by usdretarget pose for {self.shot_path.name}. Composed by usdretarget over "
-                "the shot, strongest (session sublayer); the shot's files are not edited."
+                f"Poses completed by usdretarget pose for {self.shot_path.name}, merged into the retargeted "
+                "curves. Composed by usdretarget over the shot, strongest (session sublayer); the shot's files "
+                "are not edited."
             )
             data = dict(self.layer.customLayerData)
             data[POSING_KEY] = self.shot_path.name
@@ -111,101 +118,133 @@ class PosingLayer:
 
         def walk(spec):
             for child in spec.nameChildren:
-                if POSED_KEY in child.customData:
+                if RECORD_KEY in child.customData:
                     out.append(child)
                 walk(child)
 
         walk(self.layer.pseudoRoot)
         return out
 
+    @staticmethod
+    def _record(spec) -> dict[str, dict]:
+        return {k: {"given": dict(v.get("given", {})), "pose": dict(v.get("pose", {}))}
+                for k, v in dict(spec.customData[RECORD_KEY]).items()}
+
     def poses(self) -> dict[str, dict[float, dict]]:
-        """{animation path: {time: {"values": {name: value}, "given": [names]}}} of every posed time, sorted."""
+        """{animation path: {time: {"values": {name: value}, "given": [names], "given_values": {name: value}}}}
+        of every posed time (sorted), read from the record."""
         out: dict[str, dict[float, dict]] = {}
         for spec in self._anim_specs():
-            posed = dict(spec.customData[POSED_KEY])
-            shapes = list(spec.attributes["blendShapes"].default) if "blendShapes" in spec.attributes else []
-            per: dict[float, dict] = {}
-            for key in sorted(posed, key=float):
-                t = float(key)
-                values: dict[str, float] = {}
-                for attr in spec.attributes:
-                    if attr.name == "blendShapes":
-                        continue
-                    v = self.layer.QueryTimeSample(attr.path, t)
-                    if v is None:
-                        continue
-                    if attr.name == "blendShapeWeights":
-                        names = [str(n) for n in (spec.customData.get("usdretargetBlendShapes") or shapes)]
-                        values.update({n: float(w) for n, w in zip(names, v)})
-                    else:
-                        values[attr.name] = float(v)
-                per[t] = {"values": values, "given": [str(n) for n in posed[key]]}
-            out[str(spec.path)] = per
+            record = self._record(spec)
+            out[str(spec.path)] = {
+                float(k): {"values": {n: float(v) for n, v in record[k]["pose"].items()},
+                           "given": sorted(record[k]["given"]),
+                           "given_values": {n: float(v) for n, v in record[k]["given"].items()}}
+                for k in sorted(record, key=float)}
         return out
 
     # ---------------------------------------------------------------------------------------------- editing
     def set_pose(self, anim_path: str, time: float, values: Mapping[str, float], *, blend_shapes: Sequence[str],
                  extras: Mapping[str, Sdf.ValueTypeName], given: Sequence[str]) -> None:
-        """Author the full pose ``values`` ({parameter: value}, parameter units) at ``time`` on ``anim_path``:
-        ``blend_shapes`` (the animation's blendShapes, in order; every one must have a value) into
-        blendShapeWeights, each of ``extras`` ({name: value type of the shot's attribute}) as its own attribute.
-        A pose already at ``time`` is replaced."""
+        """Record the full pose ``values`` ({parameter: value}, parameter units) at ``time`` on ``anim_path``:
+        every one of ``blend_shapes`` and ``extras`` ({name: value type}) must have a value; ``given`` names the
+        values the animator gave. A pose already at ``time`` is replaced. The curves are rebuilt at :meth:`save`."""
         missing = [n for n in list(blend_shapes) + list(extras) if n not in values]
         if missing:
             raise InputError(f"{self.path}: no value for {', '.join(missing)} at time {time:g}")
-        path = Sdf.Path(anim_path)
+        names = list(blend_shapes) + list(extras)
         with Sdf.ChangeBlock():
-            spec = Sdf.CreatePrimInLayer(self.layer, path)  # an over: the animation is defined by the shot
-            if blend_shapes:
-                attr = spec.attributes.get("blendShapeWeights") or Sdf.AttributeSpec(
-                    spec, "blendShapeWeights", Sdf.ValueTypeNames.FloatArray)
-                w = np.array([values[n] for n in blend_shapes], dtype=np.float32)
-                self.layer.SetTimeSample(attr.path, float(time), Vt.FloatArray.FromNumpy(w))
-                data = dict(spec.customData)
-                data["usdretargetBlendShapes"] = Vt.StringArray([str(n) for n in blend_shapes])
-                spec.customData = data
-            for name, type_name in extras.items():
-                attr = spec.attributes.get(name) or Sdf.AttributeSpec(spec, name, type_name)
-                self.layer.SetTimeSample(attr.path, float(time), float(values[name]))
+            spec = Sdf.CreatePrimInLayer(self.layer, Sdf.Path(anim_path))  # an over: the shot defines the prim
             data = dict(spec.customData)
-            posed = dict(data.get(POSED_KEY, {}))
-            posed[_time_key(time)] = Vt.StringArray([str(n) for n in given])
-            data[POSED_KEY] = posed
+            record = dict(data.get(RECORD_KEY, {}))
+            record[_time_key(time)] = {"given": {str(n): float(values[n]) for n in given},
+                                       "pose": {str(n): float(values[n]) for n in names}}
+            data[RECORD_KEY] = record
             spec.customData = data
         self.changed = True
 
     def clear(self, time: float) -> list[str]:
-        """Remove the pose at ``time`` from every animation of the layer; returns the animations changed.
-        InputError when no pose is at that time."""
+        """Remove the pose at ``time`` from the record of every animation (the curve there returns to the
+        base's at :meth:`save`); returns the animations changed. InputError when no pose is at that time."""
         done = []
         key = _time_key(time)
         for spec in self._anim_specs():
-            posed = dict(spec.customData[POSED_KEY])
-            if key not in posed:
+            data = dict(spec.customData)
+            record = dict(data[RECORD_KEY])
+            if key not in record:
                 continue
-            path = spec.path
-            with Sdf.ChangeBlock():
-                for attr in list(spec.attributes):
-                    if attr.name != "blendShapes" and self.layer.QueryTimeSample(attr.path, float(time)) is not None:
-                        self.layer.EraseTimeSample(attr.path, float(time))
-                del posed[key]
-                data = dict(spec.customData)
-                data[POSED_KEY] = posed
-                spec.customData = data
-                if not posed:  # nothing posed left on this animation: drop its over entirely
-                    parent = self.layer.GetPrimAtPath(path.GetParentPath()) or self.layer.pseudoRoot
-                    del parent.nameChildren[path.name]
-                    self._prune(path.GetParentPath())
-            done.append(str(path))
+            del record[key]
+            data[RECORD_KEY] = record
+            spec.customData = data
+            done.append(str(spec.path))
         if not done:
-            times = sorted({float(t) for s in self._anim_specs() for t in s.customData[POSED_KEY]})
+            times = sorted({float(t) for s in self._anim_specs() for t in s.customData[RECORD_KEY]})
             raise InputError(f"{self.path}: no pose at time {float(time):g} (posed times: "
                              f"{', '.join(f'{t:g}' for t in times) or 'none'})")
         self.changed = True
         return done
 
+    # ---------------------------------------------------------------------------------------------- curves
+    def base_path(self) -> Path:
+        """The layer whose composed animation the poses are merged into: the run's output root
+        (``SHOT_retargeted.usda`` in the output folder) when it exists, else the shot."""
+        from usdretarget.usd.output import output_paths
+
+        root = output_paths(self.shot_path, self.out_dir)[1]
+        return root if root.is_file() else self.shot_path
+
+    def merge(self, base: Usd.Stage | None = None) -> None:
+        """Rebuild every posed attribute's time samples: the ``base`` stage's samples (default: opened from
+        :meth:`base_path`) with the recorded poses at their times; an animation with no pose left loses its over."""
+        from usdretarget.usd.output import open_stage
+
+        if base is None:
+            base = open_stage(self.base_path(), what="retargeted shot")
+        with Sdf.ChangeBlock():
+            for spec in self._anim_specs():
+                path = spec.path
+                record = self._record(spec)
+                for attr in list(spec.attributes):  # the curves are derived: rebuilt from nothing
+                    spec.RemoveProperty(attr)
+                if not record:
+                    parent = self.layer.GetPrimAtPath(path.GetParentPath()) or self.layer.pseudoRoot
+                    del parent.nameChildren[path.name]
+                    self._prune(path.GetParentPath())
+                    continue
+                self._merge_anim(spec, base.GetPrimAtPath(path), record)
+        self.changed = True
+
+    def _merge_anim(self, spec, prim, record) -> None:
+        times = {float(k): rec["pose"] for k, rec in record.items()}
+        posed_names = set().union(*(p.keys() for p in times.values()))
+        shapes = [str(n) for n in (prim.GetAttribute("blendShapes").Get() or [])] if prim else []
+        if any(n in posed_names for n in shapes):
+            src = prim.GetAttribute("blendShapeWeights")
+            samples = {float(t): np.asarray(src.Get(t), dtype=np.float32) for t in src.GetTimeSamples()}
+            attr = Sdf.AttributeSpec(spec, "blendShapeWeights", Sdf.ValueTypeNames.FloatArray)
+            for t, pose in times.items():
+                here = src.Get(t)
+                w = np.zeros(len(shapes), np.float32) if here is None or len(here) != len(shapes) else \
+                    np.array(here, dtype=np.float32)
+                for k, n in enumerate(shapes):
+                    if n in pose:
+                        w[k] = pose[n]
+                samples[t] = w
+            for t, w in samples.items():
+                self.layer.SetTimeSample(attr.path, t, Vt.FloatArray.FromNumpy(np.asarray(w, np.float32)))
+        for name in sorted(posed_names - set(shapes)):
+            src = prim.GetAttribute(name) if prim else None
+            type_name = src.GetTypeName() if src else Sdf.ValueTypeNames.Float
+            samples = {float(t): src.Get(t) for t in src.GetTimeSamples()} if src else {}
+            for t, pose in times.items():
+                if name in pose:
+                    samples[t] = float(pose[name])
+            attr = Sdf.AttributeSpec(spec, name, type_name)
+            for t, v in samples.items():
+                self.layer.SetTimeSample(attr.path, t, v)
+
     def _prune(self, path: Sdf.Path) -> None:
-        """Remove empty over ancestors left after clearing an animation's pose."""
+        """Remove empty over ancestors left after clearing an animation's last pose."""
         while path != Sdf.Path.absoluteRootPath:
             spec = self.layer.GetPrimAtPath(path)
             if spec is None or spec.nameChildren or spec.attributes or spec.specifier != Sdf.SpecifierOver:
@@ -214,12 +253,14 @@ class PosingLayer:
             del parent.nameChildren[path.name]
             path = path.GetParentPath()
 
-    def save(self) -> Path | None:
-        """Write the posing layer atomically (only when something changed). Returns its path or None."""
+    def save(self, base: Usd.Stage | None = None) -> Path | None:
+        """Rebuild the curves (:meth:`merge`, against ``base`` or :meth:`base_path`) and write the posing layer
+        atomically, record and curves in one file (only when something changed). Returns its path or None."""
         from usdretarget.usd.output import atomic_export
 
         if not self.changed:
             return None
+        self.merge(base)
         try:
             atomic_export([(self.layer, self.path)])
         except OSError as exc:
@@ -227,3 +268,25 @@ class PosingLayer:
         self.changed = False
         log.info("wrote %s", self.path)
         return self.path
+
+
+def refresh_posing(shot_path: str | Path, out_dir: str | Path | None = None, *,
+                   posing_path: str | Path | None = None) -> Path | None:
+    """After a run committed its output: rebuild the merged curves of the shot's posing layer (when there is one)
+    from its record and the new output, in one atomic save. Returns the path written or None (no posing layer).
+    A posing layer usdretarget does not own, or one that cannot be read, raises InputError naming it."""
+    from usdretarget.usd.output import open_layer
+
+    shot_path = Path(shot_path)
+    path = Path(posing_path) if posing_path else posing_layer_path(shot_path)
+    if not path.is_file():
+        return None
+    layer = PosingLayer(shot_path, open_layer(shot_path, what="shot root layer"), posing_path=path, out_dir=out_dir)
+    if not layer._anim_specs():
+        return None
+    layer.changed = True
+    try:
+        return layer.save()
+    except InputError as exc:
+        raise InputError(f"{exc}; the run's output is written, the poses are merged into it at the next run or "
+                         "pose (the posing layer is unchanged)") from None
