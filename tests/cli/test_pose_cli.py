@@ -60,7 +60,8 @@ def _seen_range(model):
 
 
 def test_pose_set_keeps_given_completes_rest_and_accumulates(shot, capsys):
-    out = _pose(shot, capsys, "--time", "12", "--set", "jawRotate=12", "--set", "smileL=0.4")
+    out = _pose(shot, capsys, "--time", "12", "--set", "jawRotate=12", "--set", "smileL=0.4", "--no-capture")
+    assert out["poses"][0]["capture"] is False
     (pose,) = out["poses"]
     assert pose["time"] == 12 and sorted(pose["given"]) == ["jawRotate", "smileL"]
     values = pose["values"]
@@ -94,7 +95,7 @@ def test_text_output_names_each_parameter(shot, capsys):
     capsys.readouterr()
     assert main(["pose", str(shot), "--time", "5", "--set", "jawRotate=3"]) == 0
     text = capsys.readouterr().out
-    assert text.splitlines()[0] == "time 5"
+    assert text.splitlines()[0] == "time 5  (with the capture at 5)"
     assert "jawRotate" in text and "= 3  *" in text and "smileR" in text
 
 
@@ -203,3 +204,38 @@ def test_stale_model_says_run_first(shot, capsys):
     assert "trained on other inputs" in err and "run `usdretarget run shot.usda` first" in err
     (shot.parent / "shot_labels.usda").unlink()
     assert main(["pose", str(shot), "--time", "3", "--set", "jawRotate=1"]) == 0
+
+
+def test_capture_completion_is_the_run_at_the_given_values(shot, capsys):
+    """With the capture at T (the default) the completion is the frame's retargeting with the given channels
+    fixed: given the run's own values of two channels at T, the rest comes back as the run's output at T; from
+    the given values alone it does not."""
+    stage = Usd.Stage.Open(str(shot.parent / "shot_retargeted.usda"))
+    anim = stage.GetPrimAtPath(ANIM)
+    shapes = [str(n) for n in anim.GetAttribute("blendShapes").Get()]
+    run = {n: float(w) for n, w in zip(shapes, anim.GetAttribute("blendShapeWeights").Get(70))}
+    run["jawRotate"] = float(anim.GetAttribute("jawRotate").Get(70))
+    sets = [f"--set=jawRotate={run['jawRotate']!r}", f"--set=smileL={run['smileL']!r}"]
+    pose = _pose(shot, capsys, "--time", "70", *sets)["poses"][0]
+    assert pose["capture"] is True
+    names = sorted(run)
+    np.testing.assert_allclose([pose["values"][n] for n in names], [run[n] for n in names], atol=2e-4)
+    alone = _pose(shot, capsys, "--time", "70", *sets, "--no-capture")["poses"][0]
+    assert alone["capture"] is False
+    assert max(abs(alone["values"][n] - run[n]) for n in names) > 10 * max(
+        abs(pose["values"][n] - run[n]) for n in names)
+
+
+def test_recomplete_from_the_recorded_given_values(shot, capsys):
+    first = _pose(shot, capsys, "--time", "30", "--set", "jawRotate=12", "--no-capture")["poses"][0]
+    again = _pose(shot, capsys, "--recomplete")["poses"]
+    assert [p["time"] for p in again] == [30.0] and again[0]["given"] == ["jawRotate"] and again[0]["capture"]
+    assert again[0]["values"]["jawRotate"] == 12.0 and again[0]["values"] != first["values"]
+
+
+def test_no_capture_frame_falls_back_to_the_given_values(shot, capsys):
+    pose = _pose(shot, capsys, "--time", "12.5", "--set", "jawRotate=12")["poses"][0]
+    assert pose["capture"] is False  # no capture frame at 12.5: from the given values alone
+    capsys.readouterr()
+    assert main(["pose", str(shot), "--time", "12.5", "--set", "jawRotate=12"]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == "time 12.5  (from the given values alone, no capture at 12.5)"

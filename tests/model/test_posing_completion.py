@@ -59,3 +59,49 @@ def test_completion_follows_the_given_values(fitted, data):
     err = np.sqrt(np.mean((pred[:, ~known] - test[:, ~known]) ** 2))
     err_mean = np.sqrt(np.mean((mean[~known] - test[:, ~known]) ** 2))
     assert err < 0.8 * err_mean
+
+
+@pytest.fixture(scope="module")
+def generative(data):
+    X, Y = data
+    return Retargeter().fit(X[:20], Y[:20], X_unlabeled=X[20:80], Y_unlabeled=Y[80:])
+
+
+def test_capture_completion_is_the_frames_map_with_the_given_fixed(generative, data):
+    """With the frame's markers: the bounded MAP of that frame with lo = hi = the given values on the known
+    channels (the source mapping's own solve); with nothing given it is the frame's retargeted pose."""
+    from usdretarget.model.generative.source_map import solve_frames
+
+    X, Y = data
+    gen, st = generative.model_, generative.model_.standardizer_
+    x = X[40].copy()
+    x[3] = np.nan  # a hidden coordinate: not read
+    known = np.zeros(DY, bool)
+    known[[1, 4]] = True
+    y = generative.complete_pose(Y[40], known, markers=x)
+    np.testing.assert_array_equal(y[known], Y[40][known])
+    yn_k = st.transform(Y[40][None])[0]
+    lo, hi = gen.lower_.copy(), gen.upper_.copy()
+    lo[known[st.active]] = hi[known[st.active]] = yn_k[known[st.active]]
+    obs = np.isfinite(x)[None]
+    expect = st.inverse_transform(solve_frames(np.where(obs, x, 0.0), obs, gen.map_, gen.prior_, lo, hi))[0]
+    np.testing.assert_allclose(y[~known], expect[~known], atol=1e-8)
+    none = generative.complete_pose(Y[40], np.zeros(DY, bool), markers=X[40])
+    frame = solve_frames(X[40][None], None, gen.map_, gen.prior_, gen.lower_, gen.upper_)
+    np.testing.assert_allclose(none, st.inverse_transform(frame)[0], atol=1e-8)
+
+
+def test_capture_completion_uses_the_capture(generative, data):
+    """On held-out frames, the capture completion is closer to the truth than the completion from the given
+    values alone, and both keep the given values."""
+    X, Y = data
+    known = np.zeros(DY, bool)
+    known[[0]] = True
+    test = range(20, 80)
+    cap = np.array([generative.complete_pose(Y[t], known, markers=X[t]) for t in test])
+    alone = np.array([generative.complete_pose(Y[t], known) for t in test])
+    truth = Y[20:80]
+    err = lambda p: np.sqrt(np.mean((p[:, ~known] - truth[:, ~known]) ** 2))  # noqa: E731
+    assert err(cap) < 0.5 * err(alone)
+    with pytest.raises(ValueError, match="markers must have shape"):
+        generative.complete_pose(Y[0], known, markers=X[0][:5])

@@ -51,6 +51,10 @@ def register(subparsers) -> None:
     p.add_argument("--posing", metavar="FILE", help="posing layer (default SHOT_posing.usda beside the shot)")
     p.add_argument("--list", action="store_true",
                    help="print the poses of the posing layer as the composed shot shows them (nothing written)")
+    p.add_argument("--no-capture", action="store_true",
+                   help="complete from the given values alone (the pose prior), not from the shot's capture at T")
+    p.add_argument("--recomplete", action="store_true",
+                   help="complete every recorded pose again from its given values with the current model")
     p.add_argument("--json", action="store_true", help="print the written (or listed) poses as JSON")
     p.set_defaults(func=run)
 
@@ -143,11 +147,53 @@ def shot_model(shot: Path, *, graph: str | None = None, out_dir=None):
     missing = [n for n in character.names if n not in names]
     if missing:
         raise InputError(f"{shot}: the model ({path}) has no parameters {missing} of the character")
-    return stage, model, character
+    return stage, model, character, (lambda: shot_capture(g, ev, model, path))
 
 
-def complete(model, character, given: dict[str, float]) -> dict[str, float]:
-    """{parameter: value} of the whole character: ``given`` kept exactly, the rest completed by ``model``."""
+class Capture:
+    """The shot's capture as the source mapping reads it: times (T,) time codes, X (T, dx) scene units in the
+    model's source columns, weights (T, dx) the relative precision of each coordinate (1 observed, 0 unused, in
+    between a hidden marker's last value in the 'online'/'offline' modes)."""
+
+    def __init__(self, times, X, weights):
+        self.times, self.X, self.weights = np.asarray(times, float), X, weights
+
+    def at(self, t: float):
+        """(x (dx,), weights (dx,)) of the frame at time code ``t``, or None when the shot has no capture there."""
+        rows = np.flatnonzero(np.abs(self.times - float(t)) < 1e-9)
+        if rows.size == 0 or not np.any(self.weights[rows[0]] > 0):
+            return None
+        return self.X[rows[0]], self.weights[rows[0]]
+
+
+def shot_capture(g, ev, model, trainer: str) -> Capture | None:
+    """The capture the graph's source mapping of ``trainer``'s model reads (None when the graph has none or the
+    model's family does not complete from capture)."""
+    if (getattr(model, "settings_", None) or {}).get("family") != "generative":
+        return None
+    from usdretarget.model.generative.source_map import hidden_marker_weights
+    from usdretarget_nodes.types import source_columns
+
+    for path in ev.order:
+        conns = g.nodes[path]["connections"]
+        if "markers" not in conns or conns.get("model", [(None, None)])[0][0] != trainer:
+            continue
+        src, port = conns["markers"][0]
+        source = ev.get(src)[port]
+        X, O = source_columns(model, source, path)
+        times = np.asarray(source.times, dtype=np.float64)
+        mode = ev.inputs_of(path, None).get("mode", "online")
+        Xf, weights = np.where(O, X, 0.0), O.astype(np.float64)
+        if mode != "independent" and not O.all() and X.shape[0] > 1:
+            Xf, weights = hidden_marker_weights(Xf, O, np.asarray(source.seconds, float), model.model_.map_.noise,
+                                                model.model_.marker_var_)
+        return Capture(times, Xf, weights)
+    return None
+
+
+def complete(model, character, given: dict[str, float], frame=None) -> dict[str, float]:
+    """{parameter: value} of the whole character: ``given`` kept exactly, the rest completed by ``model``: from
+    the capture ``frame`` ((x, weights) of :meth:`Capture.at`) when given, else from the given values alone."""
     names = tuple(model.target_names_)
     known = np.zeros(len(names), dtype=bool)
     values = np.zeros(len(names))
@@ -155,7 +201,10 @@ def complete(model, character, given: dict[str, float]) -> dict[str, float]:
         known[names.index(n)] = True
         values[names.index(n)] = v
     try:
-        y = model.complete_pose(values, known)
+        if frame is None:
+            y = model.complete_pose(values, known)
+        else:
+            y = model.complete_pose(values, known, markers=frame[0], marker_weights=frame[1])
     except ValueError as exc:
         raise InputError(f"posing completion: {exc}") from None
     out = {n: float(y[names.index(n)]) for n in character.names}
@@ -219,14 +268,15 @@ def run(args) -> int:
         if args.set or args.from_keys or args.clear or args.time is not None:
             raise InputError("--list only reads; it takes no --time, --set, --from-keys or --clear")
         return list_poses(shot, args)
-    if not (args.set or args.from_keys or args.clear):
-        raise InputError("usdretarget pose: give --time T with --set NAME=VALUE, --from-keys LAYER or --clear T")
+    if not (args.set or args.from_keys or args.clear or args.recomplete):
+        raise InputError("usdretarget pose: give --time T with --set NAME=VALUE, --from-keys LAYER, --clear T or "
+                         "--recomplete")
     if args.set and args.time is None:
         raise InputError("--set needs --time T (the time code of the pose)")
     if args.time is not None and not args.set:
         raise InputError("--time needs at least one --set NAME=VALUE")
     clears = [parse_time(t, "--clear") for t in args.clear]
-    stage, model, character = shot_model(shot, graph=args.graph, out_dir=args.out)
+    stage, model, character, capture_of = shot_model(shot, graph=args.graph, out_dir=args.out)
     start, end = float(stage.GetStartTimeCode()), float(stage.GetEndTimeCode())
     names = character.names
     anim_prim = resolve_animation(stage, character.anim_path)
@@ -259,11 +309,17 @@ def run(args) -> int:
     posing = PosingLayer(shot, stage.GetRootLayer(), posing_path=args.posing, out_dir=args.out)
     for t in clears:
         posing.clear(t)
+    if args.recomplete:
+        for t, rec in posing.poses().get(anim_path, {}).items():
+            requests.setdefault(t, {n: v for n, v in rec["given_values"].items() if n in names})
+    capture = None if args.no_capture or not requests else capture_of()
     written = {}
     for t, given in sorted(requests.items()):
-        pose = complete(model, character, given)
-        posing.set_pose(anim_path, t, pose, blend_shapes=shapes, extras=extras, given=list(given))
-        written[t] = (pose, list(given))
+        frame = capture.at(t) if capture is not None else None
+        pose = complete(model, character, given, frame)
+        posing.set_pose(anim_path, t, pose, blend_shapes=shapes, extras=extras, given=list(given),
+                        capture=frame is not None)
+        written[t] = (pose, list(given), frame is not None)
     out = posing.save()
     _print(written, clears, args)
     if out is not None:
@@ -297,7 +353,7 @@ def composed_poses(shot: Path, posing_path=None, out_dir=None) -> dict[float, tu
             for n in rec["values"]:
                 if n not in values and prim and prim.GetAttribute(n):
                     values[n] = float(prim.GetAttribute(n).Get(t))
-            out[t] = ({n: values[n] for n in rec["values"] if n in values}, rec["given"])
+            out[t] = ({n: values[n] for n in rec["values"] if n in values}, rec["given"], rec["capture"])
     return dict(sorted(out.items()))
 
 
@@ -308,14 +364,16 @@ def list_poses(shot: Path, args) -> int:
 
 def _print(written, clears, args) -> None:
     if args.json:
-        json.dump({"poses": [{"time": t, "values": pose, "given": given} for t, (pose, given) in written.items()],
+        json.dump({"poses": [{"time": t, "values": pose, "given": given, "capture": capture}
+                             for t, (pose, given, capture) in written.items()],
                    "cleared": clears}, sys.stdout, indent=2)
         sys.stdout.write("\n")
         return
     for t in clears:
         print(f"cleared time {t:g}")
-    for t, (pose, given) in written.items():
-        print(f"time {t:g}")
+    for t, (pose, given, capture) in written.items():
+        print(f"time {t:g}  ({'with the capture at' if capture else 'from the given values alone, no capture at'}"
+              f" {t:g})")
         width = max(len(n) for n in pose)
         for n, v in pose.items():
             print(f"  {n:<{width}} = {v:.6g}{'  *' if n in given else ''}")

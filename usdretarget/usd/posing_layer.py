@@ -6,8 +6,9 @@ usdretarget owns.
   stamped is ever written (never the shot's layers, the labels layer, an output or model layer, a user file);
   every save is atomic (a temporary file renamed into place), so a killed writer leaves the old layer whole.
 * The record: the character's SkelAnimation over carries ``customData["usdretargetPoses"]`` (:data:`RECORD_KEY`),
-  ``{"T": {"given": {name: value}, "pose": {name: value}}}``: per posed time code, the values the animator gave
-  and the completed pose (every parameter, parameter units).
+  ``{"T": {"given": {name: value}, "pose": {name: value}, "capture": bool}}``: per posed time code, the values the
+  animator gave, the completed pose (every parameter, parameter units) and whether it was completed with the
+  shot's capture at T.
 * The merged curves: for each posed attribute (``blendShapeWeights``, each extra control such as ``jawRotate``)
   the layer holds the time samples of the *base* (the run's output composed over the shot, ``SHOT_retargeted.usda``
   in the output folder, or the shot itself before any run) with the posed times replaced (inserted where the base
@@ -33,7 +34,7 @@ log = logging.getLogger("usdretarget.usd.posing_layer")
 
 POSING_SUFFIX = "_posing.usda"
 POSING_KEY = "usdretarget:posingFor"
-RECORD_KEY = "usdretargetPoses"  # prim customData: {"T": {"given": {name: value}, "pose": {name: value}}}
+RECORD_KEY = "usdretargetPoses"  # prim customData: {"T": {"given": {...}, "pose": {...}, "capture": bool}}
 
 
 def posing_layer_path(shot_path: str | Path) -> Path:
@@ -127,7 +128,8 @@ class PosingLayer:
 
     @staticmethod
     def _record(spec) -> dict[str, dict]:
-        return {k: {"given": dict(v.get("given", {})), "pose": dict(v.get("pose", {}))}
+        return {k: {"given": dict(v.get("given", {})), "pose": dict(v.get("pose", {})),
+                    "capture": bool(v.get("capture", False))}
                 for k, v in dict(spec.customData[RECORD_KEY]).items()}
 
     def poses(self) -> dict[str, dict[float, dict]]:
@@ -139,16 +141,17 @@ class PosingLayer:
             out[str(spec.path)] = {
                 float(k): {"values": {n: float(v) for n, v in record[k]["pose"].items()},
                            "given": sorted(record[k]["given"]),
-                           "given_values": {n: float(v) for n, v in record[k]["given"].items()}}
+                           "given_values": {n: float(v) for n, v in record[k]["given"].items()},
+                           "capture": record[k]["capture"]}
                 for k in sorted(record, key=float)}
         return out
 
     # ---------------------------------------------------------------------------------------------- editing
     def set_pose(self, anim_path: str, time: float, values: Mapping[str, float], *, blend_shapes: Sequence[str],
-                 extras: Mapping[str, Sdf.ValueTypeName], given: Sequence[str]) -> None:
+                 extras: Mapping[str, Sdf.ValueTypeName], given: Sequence[str], capture: bool = False) -> None:
         """Record the full pose ``values`` ({parameter: value}, parameter units) at ``time`` on ``anim_path``:
         every one of ``blend_shapes`` and ``extras`` ({name: value type}) must have a value; ``given`` names the
-        values the animator gave. A pose already at ``time`` is replaced. The curves are rebuilt at :meth:`save`."""
+        values the animator gave; ``capture``: completed with the shot's capture at ``time``. A pose already at ``time`` is replaced. The curves are rebuilt at :meth:`save`."""
         missing = [n for n in list(blend_shapes) + list(extras) if n not in values]
         if missing:
             raise InputError(f"{self.path}: no value for {', '.join(missing)} at time {time:g}")
@@ -158,7 +161,7 @@ class PosingLayer:
             data = dict(spec.customData)
             record = dict(data.get(RECORD_KEY, {}))
             record[_time_key(time)] = {"given": {str(n): float(values[n]) for n in given},
-                                       "pose": {str(n): float(values[n]) for n in names}}
+                                       "pose": {str(n): float(values[n]) for n in names}, "capture": bool(capture)}
             data[RECORD_KEY] = record
             spec.customData = data
         self.changed = True

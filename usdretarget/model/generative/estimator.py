@@ -19,7 +19,7 @@ from ..normalize import Normalizer
 from ..validation import check_frames, check_matrix, check_same_rows, drop_rows
 from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID
 from .model import GenerativeRetargeter
-from .posing import complete_pose
+from .posing import complete_pose, complete_pose_with_capture
 from .source_map import map_source
 from .target_map import map_target
 
@@ -172,14 +172,23 @@ class GenerativeEstimator(RetargetEstimator):
             Z, weights = Z.Z, (Z.weights if observed is None else observed)
         return map_target(self.model_, Z, weights, return_var=return_var, return_std=return_std)
 
-    def complete_pose(self, values, known, *, logvar_weight: float = 1.0):
+    def complete_pose(self, values, known, *, logvar_weight: float = 1.0, markers=None, marker_weights=None):
         """Posing completion: values (dy,) (read only where known), known (dy,) bool -> y_full (dy,), known values
         kept exactly: the Gaussian pose prior conditioned on the known channels inside the seen range
-        (logvar_weight is a GPLVM option)."""
+        (logvar_weight is a GPLVM option); with ``markers`` (dx,) scene units (the frame's capture; NaN or
+        marker_weights (dx,) 0 where unused) the frame's bounded MAP with the known channels fixed."""
         self._check_fitted()
         values, known, v = self._pose_inputs(values, known)
         st = self.model_.standardizer_
-        yn = complete_pose(self.model_, st.transform(v[None])[0], known[st.active])
+        if markers is not None:
+            x = np.asarray(markers, dtype=np.float64).reshape(-1)
+            w = np.isfinite(x).astype(np.float64) if marker_weights is None else np.asarray(marker_weights, float)
+            if x.shape != (self.n_features_in_,) or w.shape != x.shape:
+                raise ValueError(f"markers must have shape ({self.n_features_in_},), got {x.shape}")
+            yn = complete_pose_with_capture(self.model_, st.transform(v[None])[0], known[st.active],
+                                            np.where(w > 0, x, 0.0), w)
+        else:
+            yn = complete_pose(self.model_, st.transform(v[None])[0], known[st.active])
         y = st.inverse_transform(yn[None])[0]
         y[known] = values[known]
         return y
