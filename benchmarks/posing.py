@@ -3,25 +3,29 @@
 The model is trained as the accuracy protocol trains ``Retargeter()`` (benchmarks/facedata_protocol.py, draw 0):
 ``--labels`` labelled pairs from the range-of-motion label take, 100 unlabelled source frames of the scored take,
 100 unlabelled target poses of the range-of-motion pose take. The scored poses are the target poses (the
-MakeHuman/ARKit weights) of each report take (S07-001, S88-001; at most ``--max-frames`` frames, evenly spaced).
-For each pose k = 3 and 6 parameters are given, chosen two ways: ``largest``, the k largest weights of that pose
-(what an animator sets first), and ``random``, seeded random among the pose's active weights (> 0.05; all weights
-when fewer are active). The error is the RMS over the free parameters of every pose (weight units) of
+MakeHuman/ARKit weights) of each report take (S07-001, S88-001; at most ``--max-frames`` frames, evenly spaced),
+with the take's (noisy) markers at the same frames. For each pose k = 3 and 6 parameters are given, chosen two
+ways: ``largest``, the k largest weights of that pose (what an animator sets first), and ``random``, seeded random
+among the pose's active weights (> 0.05; all weights when fewer are active). The error is the RMS over the free
+parameters of every pose (weight units) of
 
-* ``mean``: the mean of the training target poses;
-* ``ridge``: ridge regression from the given parameters to each free one, fitted on the same target poses
+* (a) ``mean``: the mean of the training target poses;
+* (b) ``ridge``: ridge regression from the given parameters to each free one, fitted on the same target poses
   (labelled + unlabelled), penalty by 5-fold cross-validation, one fit per given set;
-* ``ours``: ``Retargeter().complete_pose`` (the default family's posing completion);
+* (c) ``ridge_cap``: ridge from the markers at the frame plus the given parameters to the free ones, fitted on
+  the labelled pairs (the only training data with both), 5-fold CV penalty: the fair baseline of the capture mode;
+* (d) ``ours``: ``Retargeter().complete_pose(y, known)``, from the given values alone (``pose --no-capture``);
+* (e) ``ours_cap``: ``Retargeter().complete_pose(y, known, markers=x)``, the frame's bounded MAP with the given
+  channels fixed (``pose``'s default);
 
-and, for reference (not the target), two nonlinear completions measured while looking for one that beats ridge:
+and, measured for the no-capture mode: ``shrunk``, (d) shrunk toward the training mean, m + λ (ours − m), λ in
+[0, 1] chosen by leave-one-out on the training poses (each completed, with the same given-set rule, by the
+Gaussian conditional of the other poses, the prior's shrinkage 0.05); ``kernel`` (Nadaraya-Watson over the
+training poses, for reference); with ``--gplvm`` also ``Retargeter(config="sgplvm").complete_pose``.
 
-* ``kernel``: Nadaraya-Watson regression over the same target poses (Gaussian weights on the given parameters,
-  each scaled by its std, bandwidth 1);
-* ``gplvm``: ``Retargeter(config="sgplvm").complete_pose`` (the shared GPLVM's latent posing, the paper's).
+Targets (issue 14): ours at least 20% below ridge (b); the capture mode is compared with (c).
 
-Target (issue 14): ours at least 20% below ridge.
-
-    python benchmarks/posing.py [--labels 20] [--max-frames 300] [--facedata DIR]
+    python benchmarks/posing.py [--labels 20] [--max-frames 300] [--facedata DIR] [--gplvm]
 
 Prints the table and writes ``benchmarks/results/posing.json``; without the data it says so and exits 0.
 """
@@ -98,6 +102,44 @@ def score(Y_true: np.ndarray, Y_pred: np.ndarray, known: np.ndarray) -> float:
     return float(np.sqrt(np.mean((Y_pred[free] - Y_true[free]) ** 2)))
 
 
+def gaussian_conditional(Y_train: np.ndarray, y: np.ndarray, known: np.ndarray, shrinkage: float = 0.05):
+    """The free entries of y (P,) as the mean of the Gaussian of Y_train (n, P) (standardised, covariance shrunk
+    to the identity by ``shrinkage``, as the pose prior) conditioned on the known entries; returns y completed."""
+    mu, sd = Y_train.mean(0), Y_train.std(0) + 1e-9
+    Z = (Y_train - mu) / sd
+    C = (1 - shrinkage) * (Z.T @ Z) / len(Z) + shrinkage * np.eye(Z.shape[1])
+    k, u = known, ~known
+    z = (y - mu) / sd
+    out = y.copy()
+    out[u] = mu[u] + sd[u] * (C[np.ix_(u, k)] @ np.linalg.solve(C[np.ix_(k, k)], z[k]))
+    return out
+
+
+def loo_shrinkage(Y_train: np.ndarray, k: int, how: str, seed: int = 0) -> float:
+    """λ in [0, 1] minimising the leave-one-out error of m + λ (c − m) on the training poses: c the Gaussian
+    conditional of the other poses given each pose's k parameters (``given_sets`` rule), m their mean."""
+    return loo_lambda(Y_train, given_sets(Y_train, k, how, seed=seed + 1))
+
+
+def loo_shrinkage_for_set(Y_train: np.ndarray, known: np.ndarray) -> float:
+    """As :func:`loo_shrinkage` with every training pose given the same parameters ``known`` (P,) bool: the λ a
+    completion can compute for the animator's given set from the training poses alone."""
+    return loo_lambda(Y_train, np.broadcast_to(known, Y_train.shape))
+
+
+def loo_lambda(Y_train: np.ndarray, known: np.ndarray) -> float:
+    """λ in [0, 1] minimising Σᵢ ‖m₋ᵢ + λ (c₋ᵢ − m₋ᵢ) − yᵢ‖² over the free entries of each training pose i (known
+    (n, P) bool): c₋ᵢ the Gaussian conditional of the other poses, m₋ᵢ their mean."""
+    num = den = 0.0
+    for i in range(len(Y_train)):
+        rest = np.delete(Y_train, i, axis=0)
+        c = gaussian_conditional(rest, Y_train[i], known[i])
+        u = ~known[i]
+        d, r = c[u] - rest.mean(0)[u], Y_train[i, u] - rest.mean(0)[u]
+        num, den = num + float(d @ r), den + float(d @ d)
+    return float(np.clip(num / den, 0.0, 1.0)) if den > 0 else 0.0
+
+
 def run_take(take: str, root: Path, args, label_take, pose_take) -> dict:
     from usdretarget.model.retargeter import Retargeter
 
@@ -112,34 +154,56 @@ def run_take(take: str, root: Path, args, label_take, pose_take) -> dict:
     model = Retargeter()
     model.fit(Xl, Yl, X_unlabeled=Xu, Y_unlabeled=Yu)
     fit_s = time.perf_counter() - t0
-    gplvm = Retargeter(config="sgplvm")
-    gplvm.fit(Xl, Yl, X_unlabeled=Xu, Y_unlabeled=Yu)
+    gplvm = None
+    if args.gplvm:
+        gplvm = Retargeter(config="sgplvm")
+        gplvm.fit(Xl, Yl, X_unlabeled=Xu, Y_unlabeled=Yu)
     Y_train = np.vstack([Yl, Yu])
     rows = np.linspace(0, n - 1, min(args.max_frames, n)).round().astype(int)
-    Y = T.curves[rows]
+    Y, X = T.curves[rows], T.markers[rows]
+    m_train = Y_train.mean(0)
     out = {"frames": int(rows.size), "fit_s": fit_s, "rows": []}
     for k in KS:
         for how in CHOICES:
             known = given_sets(Y, k, how, seed=args.seed)
-            pred_mean = np.where(known, Y, Y_train.mean(0))
-            pred_ridge, pred_ours = Y.copy(), Y.copy()
+            pred_mean = np.where(known, Y, m_train)
+            pred_ridge, pred_rcap, pred_ours, pred_cap = Y.copy(), Y.copy(), Y.copy(), Y.copy()
             t1 = time.perf_counter()
             for key in {tuple(np.flatnonzero(m)) for m in known}:  # one ridge per distinct given set
                 g = np.array(key)
                 sel = np.all(known == np.isin(np.arange(Y.shape[1]), g), axis=1)
                 free = np.setdiff1d(np.arange(Y.shape[1]), g)
                 pred_ridge[np.ix_(sel, free)] = ridge_cv(Y_train[:, g], Y_train[:, free])(Y[sel][:, g])
+                A = np.hstack([np.nan_to_num(Xl), Yl[:, g]])
+                pred_rcap[np.ix_(sel, free)] = ridge_cv(A, Yl[:, free])(np.hstack([np.nan_to_num(X[sel]),
+                                                                                   Y[sel][:, g]]))
             t2 = time.perf_counter()
             for t in range(Y.shape[0]):
                 pred_ours[t] = model.complete_pose(Y[t], known[t])
             t3 = time.perf_counter()
+            for t in range(Y.shape[0]):
+                pred_cap[t] = model.complete_pose(Y[t], known[t], markers=X[t])
+            t4 = time.perf_counter()
+            lam = loo_shrinkage(Y_train, k, how, seed=args.seed)
+            pred_shrunk = np.where(known, Y, m_train + lam * (pred_ours - m_train))
+            pred_set = pred_ours.copy()
+            for key in {tuple(np.flatnonzero(m)) for m in known}:
+                sel = np.all(known == np.isin(np.arange(Y.shape[1]), key), axis=1)
+                lam_set = loo_shrinkage_for_set(Y_train, np.isin(np.arange(Y.shape[1]), key))
+                pred_set[sel] = m_train + lam_set * (pred_ours[sel] - m_train)
+            pred_set = np.where(known, Y, pred_set)
             pred_kernel = np.array([kernel_regression(Y_train, Y[t], known[t]) for t in range(Y.shape[0])])
-            pred_gplvm = np.array([gplvm.complete_pose(Y[t], known[t]) for t in range(Y.shape[0])])
             r = {"k": k, "given": how, "mean": score(Y, pred_mean, known), "ridge": score(Y, pred_ridge, known),
-                 "ours": score(Y, pred_ours, known), "kernel": score(Y, pred_kernel, known),
-                 "gplvm": score(Y, pred_gplvm, known), "ridge_s": t2 - t1,
-                 "ours_ms_per_pose": 1e3 * (t3 - t2) / len(Y)}
+                 "ridge_cap": score(Y, pred_rcap, known), "ours": score(Y, pred_ours, known),
+                 "ours_cap": score(Y, pred_cap, known), "shrunk": score(Y, pred_shrunk, known),
+                 "shrunk_set": score(Y, pred_set, known),
+                 "shrink_lambda": lam, "kernel": score(Y, pred_kernel, known), "ridge_s": t2 - t1,
+                 "ours_ms_per_pose": 1e3 * (t3 - t2) / len(Y), "ours_cap_ms_per_pose": 1e3 * (t4 - t3) / len(Y)}
+            if gplvm is not None:
+                r["gplvm"] = score(Y, np.array([gplvm.complete_pose(Y[t], known[t]) for t in range(len(Y))]), known)
             r["ours_vs_ridge"] = r["ours"] / r["ridge"] - 1.0
+            r["ours_cap_vs_ridge"] = r["ours_cap"] / r["ridge"] - 1.0
+            r["ours_cap_vs_ridge_cap"] = r["ours_cap"] / r["ridge_cap"] - 1.0
             out["rows"].append(r)
     return out
 
@@ -152,6 +216,7 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--takes", nargs="*", default=list(fp.REPORT_TAKES))
     p.add_argument("--out", type=Path, default=fp.RESULTS_DIR / "posing.json")
+    p.add_argument("--gplvm", action="store_true", help="also the shared GPLVM's latent posing (slow)")
     args = p.parse_args(argv)
     root = args.facedata or fp.facedata_root()
     if root is None or not Path(root).is_dir():
@@ -163,17 +228,22 @@ def main(argv=None) -> int:
                             "labels": args.labels, "n_unlabeled": 100, "max_frames": args.max_frames,
                             "seed": args.seed, "active": ACTIVE, "metric": "RMS over free parameters, weight units",
                             "model": "Retargeter()"}, "takes": {}}
-    print(f"{'take':<9} {'k':>2} {'given':<8} {'mean':>8} {'ridge':>8} {'ours':>8} {'ours/ridge-1':>13} "
-          f"{'kernel':>8} {'gplvm':>8}")
+    cols = ("mean", "ridge", "ridge_cap", "ours", "ours_cap", "shrunk", "shrunk_set", "kernel") + (("gplvm",) if args.gplvm else ())
+    print(f"{'take':<9} {'k':>2} {'given':<8} " + " ".join(f"{c:>9}" for c in cols)
+          + f" {'ours/ridge':>11} {'cap/ridge':>10} {'cap/ridge_cap':>14}")
     for take in args.takes:
         res = run_take(take, root, args, label_take, pose_take)
         results["takes"][take] = res
         for r in res["rows"]:
-            print(f"{take:<9} {r['k']:>2} {r['given']:<8} {r['mean']:8.4f} {r['ridge']:8.4f} {r['ours']:8.4f} "
-                  f"{100 * r['ours_vs_ridge']:+12.1f}% {r['kernel']:8.4f} {r['gplvm']:8.4f}")
-    met = all(r["ours_vs_ridge"] <= -0.2 for res in results["takes"].values() for r in res["rows"])
-    results["target_met"] = met
-    print(f"target (ours at least 20% below ridge in every row): {'met' if met else 'MISSED'}")
+            print(f"{take:<9} {r['k']:>2} {r['given']:<8} " + " ".join(f"{r[c]:9.4f}" for c in cols)
+                  + f" {100 * r['ours_vs_ridge']:+10.1f}% {100 * r['ours_cap_vs_ridge']:+9.1f}%"
+                  f" {100 * r['ours_cap_vs_ridge_cap']:+13.1f}%")
+    rows = [r for res in results["takes"].values() for r in res["rows"]]
+    results["target_met"] = {"no_capture_vs_ridge": all(r["ours_vs_ridge"] <= -0.2 for r in rows),
+                             "capture_vs_ridge": all(r["ours_cap_vs_ridge"] <= -0.2 for r in rows),
+                             "capture_vs_ridge_cap": all(r["ours_cap_vs_ridge_cap"] <= -0.2 for r in rows)}
+    for key, met in results["target_met"].items():
+        print(f"target (at least 20% below in every row), {key}: {'met' if met else 'MISSED'}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2))
     print(f"wrote {args.out}")

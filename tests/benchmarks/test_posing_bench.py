@@ -60,5 +60,22 @@ def test_tiny_real_run(tmp_path, capsys):
     rows = res["takes"]["S07-001"]["rows"]
     assert [(r["k"], r["given"]) for r in rows] == [(3, "largest"), (3, "random"), (6, "largest"), (6, "random")]
     for r in rows:
-        assert all(np.isfinite(r[m]) and r[m] > 0 for m in ("mean", "ridge", "ours", "kernel", "gplvm"))
-    assert "ours/ridge-1" in capsys.readouterr().out
+        assert all(np.isfinite(r[m]) and r[m] > 0
+                   for m in ("mean", "ridge", "ridge_cap", "ours", "ours_cap", "shrunk", "shrunk_set", "kernel"))
+        assert 0 <= r["shrink_lambda"] <= 1
+    text = capsys.readouterr().out
+    assert "cap/ridge_cap" in text and "capture_vs_ridge" in text
+
+
+def test_gaussian_conditional_and_loo_shrinkage():
+    """A channel that is a linear function of the given one is recovered (λ near 1); channels independent of
+    the given ones get λ near 0 (the mean pose)."""
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=300)
+    Y = np.column_stack([a, 2 * a + 0.01 * rng.normal(size=300), rng.normal(size=300)])
+    known = np.array([True, False, False])
+    out = posing.gaussian_conditional(Y, np.array([1.0, 0.0, 0.0]), known, shrinkage=0.0)
+    assert out[0] == 1.0 and out[1] == pytest.approx(2.0 + Y[:, 1].mean() - 2 * Y[:, 0].mean(), abs=0.05)
+    assert posing.loo_shrinkage_for_set(Y[:, :2], known[:2]) == pytest.approx(1.0, abs=0.02)
+    noise = np.random.default_rng(1).normal(size=(300, 4))
+    assert posing.loo_shrinkage_for_set(noise, np.array([True, True, False, False])) < 0.1

@@ -238,4 +238,4 @@ def test_no_capture_frame_falls_back_to_the_given_values(shot, capsys):
     assert pose["capture"] is False  # no capture frame at 12.5: from the given values alone
     capsys.readouterr()
     assert main(["pose", str(shot), "--time", "12.5", "--set", "jawRotate=12"]) == 0
-    assert capsys.readouterr().out.splitlines()[0] == "time 12.5  (from the given values alone, no capture at 12.5)"
+    assert capsys.readouterr().out.splitlines()[0] == "time 12.5  (from the given values alone)"

@@ -29,6 +29,7 @@ def test_pose_on_a_real_data_shot(tmp_path, capsys):
     assert pose["values"]["jawOpen"] == 0.6 and pose["values"]["mouthSmileLeft"] == 0.3
     assert len(pose["values"]) == 52
     assert all(-1e-6 <= v <= 1 + 1e-6 for v in pose["values"].values())
+    assert pose["capture"] is False  # its graph trains the shared GPLVM: completed from the given values alone
     assert (tmp_path / "S07" / "shot_posing.usda").is_file()
     assert main(["pose", str(shot), "--time", "1010", "--set", "mouthSmile_L=1"]) == 2
     assert "'mouthSmile_L' is not a parameter of the character" in capsys.readouterr().err

@@ -33,7 +33,10 @@ def register(subparsers) -> None:
             "to SHOT_posing.usda beside the shot (or --posing FILE), a layer usdretarget owns and composes over "
             "the shot strongest; the shot's own layers are never edited. Given values are kept exactly, the "
             "others stay inside the ranges seen in training. Poses at other times accumulate; --clear T removes "
-            "one. --from-keys LAYER completes every frame the animator keyed in LAYER (read only); --list prints the "
+            "one. Where the shot has capture at T the completion is that frame's retargeting with the given values "
+            "fixed (generative family); --no-capture completes from the given values alone. The poses are merged "
+            "into the retargeted curves: every other frame stays the run's output, and each run refreshes them. "
+            "--from-keys LAYER completes every frame the animator keyed in LAYER (read only); --list prints the "
             "posed times. Prints the pose(s) as name = value (* marks a given value). A missing or stale model "
             "layer, an unknown parameter, a bad value or a time outside the shot: exit code 2, nothing written."
         ),
@@ -313,6 +316,9 @@ def run(args) -> int:
         for t, rec in posing.poses().get(anim_path, {}).items():
             requests.setdefault(t, {n: v for n, v in rec["given_values"].items() if n in names})
     capture = None if args.no_capture or not requests else capture_of()
+    if capture is None and requests and not args.no_capture:
+        log.info("%s: the model's family or graph gives no capture to complete from: from the given values alone",
+                 shot)
     written = {}
     for t, given in sorted(requests.items()):
         frame = capture.at(t) if capture is not None else None
@@ -372,8 +378,7 @@ def _print(written, clears, args) -> None:
     for t in clears:
         print(f"cleared time {t:g}")
     for t, (pose, given, capture) in written.items():
-        print(f"time {t:g}  ({'with the capture at' if capture else 'from the given values alone, no capture at'}"
-              f" {t:g})")
+        print(f"time {t:g}  ({f'with the capture at {t:g}' if capture else 'from the given values alone'})")
         width = max(len(n) for n in pose)
         for n, v in pose.items():
             print(f"  {n:<{width}} = {v:.6g}{'  *' if n in given else ''}")
