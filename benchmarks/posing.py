@@ -69,7 +69,10 @@ def _ridge_fit(A: np.ndarray, B: np.ndarray, alpha: float):
     sd = A.std(0)
     sd[sd < 1e-12] = 1.0
     Z = (A - mu_a) / sd
-    W = np.linalg.solve(Z.T @ Z + alpha * np.eye(Z.shape[1]), Z.T @ (B - mu_b))
+    if Z.shape[1] <= Z.shape[0]:
+        W = np.linalg.solve(Z.T @ Z + alpha * np.eye(Z.shape[1]), Z.T @ (B - mu_b))
+    else:  # more inputs than rows (markers): the same solution from the n x n (dual) system
+        W = Z.T @ np.linalg.solve(Z @ Z.T + alpha * np.eye(Z.shape[0]), B - mu_b)
     return lambda Q: ((Q - mu_a) / sd) @ W + mu_b
 
 

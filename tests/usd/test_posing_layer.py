@@ -53,7 +53,7 @@ def test_new_layer_stamped_with_the_shot_time(shot):
     assert is_posing_layer(saved) and saved.customLayerData["usdretarget:posingFor"] == "take.usda"
     assert saved.timeCodesPerSecond == 30 and saved.startTimeCode == 1 and saved.endTimeCode == 100
     assert _edit(shot).poses() == {ANIM: {10.0: {"values": {"a": 0.5, "b": 0.25, "c": 0.0, "jaw": 3.0},
-                                                 "given": ["a"], "given_values": {"a": 0.5}}}}
+                                                 "given": ["a"], "given_values": {"a": 0.5}, "capture": False}}}
     assert layer.save() is None  # nothing changed since
 
 

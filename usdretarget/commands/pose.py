@@ -98,7 +98,8 @@ def parse_sets(items, names) -> dict[str, float]:
 
 # ------------------------------------------------------------------------------------------------ the model
 def shot_model(shot: Path, *, graph: str | None = None, out_dir=None):
-    """(stage, fitted estimator, CharacterSpec) of the shot's graph, the model read from its model layer.
+    """(stage, fitted estimator, CharacterSpec, capture) of the shot's graph, the model read from its model layer;
+    ``capture()`` reads the capture its source mapping reads (:func:`shot_capture`; None when there is none).
 
     InputError (exit 2) when the model layer is missing or was trained on other inputs than the shot's present
     ones: ``usdretarget run SHOT`` trains it (posing never trains silently)."""
