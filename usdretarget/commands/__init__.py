@@ -18,4 +18,5 @@ COMMAND_MODULES = (
     "label",
     "plot",
     "suggest",
+    "pose",
 )
