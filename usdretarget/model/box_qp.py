@@ -47,12 +47,11 @@ def kkt_residual(H, g, y, lo, hi) -> np.ndarray:
 
 def _solve_free(Hs, g, y_fixed, free):
     """Solve H_FF y_F = g_F − H_FA y_A for every problem at once; active rows of the system become identity."""
-    K, d = free.shape
-    M = np.where(free[:, :, None] & free[:, None, :], Hs, 0.0)
+    d = free.shape[1]
+    M = Hs * (free[:, :, None] & free[:, None, :])
     idx = np.arange(d)
-    M[:, idx, idx] = np.where(free, M[:, idx, idx], 1.0)
-    fixed_part = np.where(free, 0.0, y_fixed)
-    rhs = g - np.einsum("kij,kj->ki", np.where(free[:, :, None], Hs, 0.0), fixed_part)
+    M[:, idx, idx] += ~free
+    rhs = g - (Hs @ np.where(free, 0.0, y_fixed)[:, :, None])[:, :, 0]
     rhs = np.where(free, rhs, y_fixed)
     return np.linalg.solve(M, rhs[:, :, None])[:, :, 0]
 
@@ -103,9 +102,14 @@ def _solve_chunk(Hs, g, lo, hi, max_iter, tol):
         free = ~(at_lo | at_hi)
         y_fixed = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
         todo = ~done
-        y_new = _solve_free(Hs[todo], g[todo], y_fixed[todo], free[todo])
-        y[todo] = y_new
-        lam[todo] = np.einsum("kij,kj->ki", Hs[todo], y_new) - g[todo]
+        if todo.all():
+            y = _solve_free(Hs, g, y_fixed, free)
+            lam = (Hs @ y[:, :, None])[:, :, 0] - g
+        else:
+            H_t, g_t = Hs[todo], g[todo]
+            y_new = _solve_free(H_t, g_t, y_fixed[todo], free[todo])
+            y[todo] = y_new
+            lam[todo] = (H_t @ y_new[:, :, None])[:, :, 0] - g_t
         lam[free] = 0.0
         new_lo = (lam - c * (y - lo)) > 0  # lower multiplier lam ≥ 0
         new_hi = (-lam - c * (hi - y)) > 0  # upper multiplier −lam ≥ 0

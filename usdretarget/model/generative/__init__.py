@@ -12,7 +12,8 @@ estimator.py   GenerativeEstimator        the family's estimator (what Retargete
 """
 
 from .estimator import DEFAULT_TEMPORAL_SIGMA, GenerativeEstimator
-from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID, LinearMap, fit_linear_map, fit_map, loo_select
+from .fit import (DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID, LinearMap, MapEnsemble, fit_linear_map, fit_map, loo_predictions,
+                  loo_select)
 from .init import MarkerPCA, channel_relevance, channel_weights, marker_pca
 from .model import GenerativeRetargeter, assemble_generative
 from .normalize import standardize_targets
@@ -22,7 +23,7 @@ from .source_map import (GENERATIVE_MODES, GenerativeSourceMap, hidden_marker_we
                          solve_frames, solve_shot)
 from .target_map import map_target, posterior_covariance, reconstruct_markers
 
-__all__ = ["DEFAULT_TEMPORAL_SIGMA", "GenerativeEstimator", "DEFAULT_NOISE_GRID", "DEFAULT_TAU_GRID", "LinearMap",
+__all__ = ["DEFAULT_TEMPORAL_SIGMA", "GenerativeEstimator", "DEFAULT_NOISE_GRID", "DEFAULT_TAU_GRID", "LinearMap", "MapEnsemble", "loo_predictions",
            "fit_linear_map", "fit_map", "loo_select", "MarkerPCA", "channel_relevance", "channel_weights",
            "marker_pca", "GenerativeRetargeter", "assemble_generative", "standardize_targets", "complete_pose",
            "PosePrior", "fit_pose_prior", "pose_bounds", "seen_bounds", "GENERATIVE_MODES", "GenerativeSourceMap",

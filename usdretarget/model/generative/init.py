@@ -9,9 +9,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MarkerPCA", "marker_pca", "channel_relevance", "channel_weights", "CHANNEL_WEIGHTINGS"]
+__all__ = ["MarkerPCA", "marker_pca", "pca_penalty_scale", "N_COMPONENTS", "channel_relevance", "channel_weights", "CHANNEL_WEIGHTINGS"]
 
 CHANNEL_WEIGHTINGS = ("range", "none")
+N_COMPONENTS = 30  # marker principal components the map works in
+VARIANCE_FLOOR = 1e-3  # normalised variances are floored at this fraction of the largest
 
 
 @dataclass
@@ -23,16 +25,36 @@ class MarkerPCA:
     variances: np.ndarray
 
 
-def marker_pca(X_all: np.ndarray, *, rel_tol: float = 1e-10) -> MarkerPCA:
-    """PCA (1/n covariance) of all mocap frames X_all (n, dx); axes with variance ≤ rel_tol × the largest dropped."""
+def marker_pca(X_all: np.ndarray, *, n_components: int | None = N_COMPONENTS, rel_tol: float = 1e-10) -> MarkerPCA:
+    """PCA (1/n covariance) of all mocap frames X_all (n, dx): the ``n_components`` largest axes (None: all), axes
+    with variance ≤ rel_tol × the largest dropped."""
     mean = X_all.mean(axis=0)
     D = X_all - mean
-    _, sv, Vt = np.linalg.svd(D, full_matrices=False)
-    var = sv**2 / max(1, X_all.shape[0])
+    if D.shape[0] < D.shape[1]:  # fewer frames than coordinates: the (n, n) Gram matrix's eigenvectors
+        e, Q = np.linalg.eigh(D @ D.T)
+        e, Q = e[::-1], Q[:, ::-1]
+        ok = e > 0
+        e = np.where(ok, e, 0.0)
+        Vt = ((D.T @ Q[:, ok]) / np.sqrt(e[ok])).T
+        var = e[ok] / max(1, X_all.shape[0])
+    else:  # the (dx, dx) scatter matrix's
+        e, Q = np.linalg.eigh(D.T @ D)
+        e, Vt = np.maximum(e[::-1], 0.0), Q[:, ::-1].T
+        var = e / max(1, X_all.shape[0])
     if var.size == 0 or var[0] <= 0:
         raise ValueError("X: the mocap frames do not move (zero variance)")
     keep = var > rel_tol * var[0]
+    if n_components is not None:
+        keep &= np.arange(var.size) < n_components
     return MarkerPCA(mean=mean, components=Vt[keep].T.copy(), variances=var[keep])
+
+
+def pca_penalty_scale(pca: MarkerPCA) -> np.ndarray:
+    """1 / v_j (p,): component j's share of the ridge penalty, v_j = max(s_j, VARIANCE_FLOOR · s_1) / mean(s) its
+    normalised variance (s the principal variances)."""
+    s = np.asarray(pca.variances, dtype=np.float64)
+    v = np.maximum(s, VARIANCE_FLOOR * s[0]) / s.mean()
+    return 1.0 / v
 
 
 def channel_relevance(Yn_all: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..normalize import Normalizer
 from ..validation import check_mask, check_matrix, check_same_rows
-from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID, LinearMap, fit_map
+from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID, LinearMap, MapEnsemble, as_ensemble, fit_map
 from .init import CHANNEL_WEIGHTINGS, MarkerPCA, channel_weights, marker_pca
 from .normalize import standardize_targets
 from .prior import PosePrior, fit_pose_prior, pose_bounds
@@ -50,11 +50,12 @@ class GenerativeRetargeter:
       hidden           "walk" (default) or "drop": how predict treats hidden markers (see predict)
       channel_weighting "range" (default): the map's prior and the leave-one-out score weight each channel by its
                        unit-free relevance (channel_relevance); "none": every standardised channel alike
-    Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (LinearMap), noise_, tau_, loo_scores_,
+    Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (MapEnsemble: the averaged maps and the variance calibration), noise_, tau_ (the best
+    setting), loo_scores_,
     n_features_in_ (dx), n_targets_ (dy).
     """
 
-    def __init__(self, *, prior_shrinkage: float = 0.05, prior_weight: float = 0.5, range_margin: float | None = 0.0,
+    def __init__(self, *, prior_shrinkage: float = 1e-3, prior_weight: float = 1.0, range_margin: float | None = 0.0,
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise: float | None = None,
                  tau: float | None = None, temporal_sigma: float | None = None, frame_rate: float = 30.0,
                  channel_weighting: str = "range", hidden: str = "walk"):
@@ -146,7 +147,7 @@ class GenerativeRetargeter:
         ``GenerativeRetargeter.from_arrays`` rebuilds a model with identical predictions."""
         if not hasattr(self, "map_"):
             raise ValueError("GenerativeRetargeter is not fitted: call fit first")
-        d = {"format_version": 1, "model": "generative"}
+        d = {"format_version": 1, "model": "generative"}  # ens_* / calib_scale: added keys (older dicts load)
         for k in self._HYPER:
             v = getattr(self, k)
             d[f"param_{k}"] = "none" if v is None else (np.asarray(v, dtype=np.float64) if k.endswith("grid") else v)
@@ -158,6 +159,9 @@ class GenerativeRetargeter:
             "pca_mean": self.pca_.mean, "pca_components": self.pca_.components, "pca_variances": self.pca_.variances,
             "marker_var": self.marker_var_, "relevance": self.relevance_,
             "map_W": lm.W, "map_b": lm.b, "map_noise": lm.noise, "map_tau": lm.tau,
+            "ens_W": np.stack([m.W for m in lm.maps]), "ens_b": np.stack([m.b for m in lm.maps]),
+            "ens_noise": np.array([m.noise for m in lm.maps]), "ens_tau": np.array([m.tau for m in lm.maps]),
+            "ens_weight": np.asarray(lm.weights, dtype=np.float64), "calib_scale": np.asarray(lm.scale),
             "n_features_in": self.n_features_in_, "n_targets": self.n_targets_,
         })
         return d
@@ -188,8 +192,14 @@ class GenerativeRetargeter:
         m.pca_ = MarkerPCA(mean=np.asarray(d["pca_mean"]), components=np.asarray(d["pca_components"]),
                            variances=np.asarray(d["pca_variances"]))
         m.marker_var_, m.relevance_ = np.asarray(d["marker_var"]), np.asarray(d["relevance"])
-        m.map_ = LinearMap(W=np.asarray(d["map_W"]), b=np.asarray(d["map_b"]), noise=float(d["map_noise"]),
-                           tau=float(d["map_tau"]))
+        if "ens_W" in d:
+            maps = [LinearMap(W=np.asarray(W), b=np.asarray(b), noise=float(nz), tau=float(t))
+                    for W, b, nz, t in zip(d["ens_W"], d["ens_b"], d["ens_noise"], d["ens_tau"])]
+            m.map_ = MapEnsemble(maps=maps, weights=np.asarray(d["ens_weight"], dtype=np.float64),
+                                 scale=np.asarray(d["calib_scale"], dtype=np.float64))
+        else:  # written before model averaging: one map, uncalibrated variance
+            m.map_ = as_ensemble(LinearMap(W=np.asarray(d["map_W"]), b=np.asarray(d["map_b"]),
+                                           noise=float(d["map_noise"]), tau=float(d["map_tau"])))
         m.noise_, m.tau_, m.loo_scores_ = m.map_.noise, m.map_.tau, None
         m.n_features_in_, m.n_targets_ = int(d["n_features_in"]), int(d["n_targets"])
         return m
@@ -198,11 +208,12 @@ class GenerativeRetargeter:
 def assemble_generative(*, standardizer, prior, lower, upper, pca, marker_var, relevance, linear_map,
                         loo_scores=None, **hyper) -> GenerativeRetargeter:
     """A fitted GenerativeRetargeter from the results of its fit steps (the attributes ``fit`` sets), for graphs
-    that run the steps one node each.  ``hyper``: its constructor keywords (prior_shrinkage, prior_weight, ...)."""
+    that run the steps one node each; linear_map a MapEnsemble (``fit_map``) or one LinearMap.  ``hyper``: its constructor keywords (prior_shrinkage, prior_weight, ...)."""
     gen = GenerativeRetargeter(**hyper)
     gen.standardizer_, gen.prior_ = standardizer, prior
     gen.lower_, gen.upper_ = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
     gen.pca_, gen.marker_var_, gen.relevance_ = pca, np.asarray(marker_var, dtype=np.float64), relevance
-    gen.map_, gen.noise_, gen.tau_, gen.loo_scores_ = linear_map, linear_map.noise, linear_map.tau, loo_scores
-    gen.n_features_in_, gen.n_targets_ = int(linear_map.W.shape[0]), int(standardizer.mean.shape[0])
+    ens = as_ensemble(linear_map)
+    gen.map_, gen.noise_, gen.tau_, gen.loo_scores_ = ens, ens.noise, ens.tau, loo_scores
+    gen.n_features_in_, gen.n_targets_ = int(ens.maps[0].W.shape[0]), int(standardizer.mean.shape[0])
     return gen

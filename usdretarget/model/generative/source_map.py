@@ -194,29 +194,53 @@ def smooth_frames(X, observed, lmap: LinearMap, prior: PosePrior, lo, hi, *, tim
     return res.x.reshape(T, d)
 
 
+def _ensemble_progress(progress, k: int, K: int):
+    """Map k of K's ``progress(done, T)`` as a share of the whole shot's (increasing, ends at (T, T))."""
+    if progress is None:
+        return None
+    last = [-1]
+
+    def report(done, total):
+        v = (k * total + done) // K
+        if v > last[0] or (k == K - 1 and done == total):
+            last[0] = v
+            progress(v, total)
+
+    return report
+
+
 def solve_shot(gen, X: np.ndarray, observed: np.ndarray, times_s: np.ndarray, *, walk: bool = True,
                temporal_sigma: float | None = None, progress=None) -> GenerativeSourceMap:
-    """The bounded MAP poses of a shot on a fitted model ``gen`` (``GenerativeRetargeter``).  X (T, dx) scene units
-    (values where ~observed never read), observed (T, dx) bool, times_s (T,) increasing seconds.  walk: hidden
-    coordinates as pseudo-observations (``hidden_marker_weights``), else dropped; temporal_sigma: None (frames
-    alone) or σ_t of the whole-shot smoothing (``smooth_frames``).  progress: optional ``progress(done, total)``
-    (observes only): frames solved (total T) or, when smoothing, the smoother's L-BFGS iterations (total its
-    iteration cap; the per-frame start is quick); the last call is (total, total)."""
+    """The bounded MAP poses of a shot on a fitted model ``gen`` (``GenerativeRetargeter``), averaged over its maps
+    (``gen.map_.maps`` with ``gen.map_.weights``: each map's own solve, then the weighted mean pose).  X (T, dx)
+    scene units (values where ~observed never read), observed (T, dx) bool, times_s (T,) increasing seconds.
+    walk: hidden coordinates as pseudo-observations (``hidden_marker_weights``, with each map's noise), else
+    dropped; temporal_sigma: None (frames alone) or σ_t of the whole-shot smoothing (``smooth_frames``, per map).
+    progress: optional ``progress(done, total)`` (observes only): frames solved (total T) or, when smoothing, the
+    smoother's L-BFGS iterations (total its iteration cap), over all maps; the last call is (total, total).
+    The returned weights are those of the best map (the first)."""
     observed = np.asarray(observed, dtype=bool)
-    Xf = np.where(observed, X, 0.0)
+    X0 = np.where(observed, X, 0.0)
     obs = None if observed.all() else observed
-    weights = None
-    if obs is not None and walk and Xf.shape[0] > 1:
-        Xf, weights = hidden_marker_weights(Xf, obs, times_s, gen.map_.noise, gen.marker_var_)
     lo, hi = gen.lower_, gen.upper_
-    smooth = temporal_sigma is not None and Xf.shape[0] > 1
-    Z = solve_frames(Xf, obs, gen.map_, gen.prior_, lo, hi, weights=weights, progress=None if smooth else progress)
-    if smooth:
-        Z = smooth_frames(Xf, obs, gen.map_, gen.prior_, lo, hi, times_s=times_s,
-                          temporal_sigma=float(temporal_sigma), Y0=Z, weights=weights, progress=progress)
-    if weights is None:
-        weights = observed.astype(np.float64)
-    return GenerativeSourceMap(Z=Z, X=reconstruct_markers(gen, Z), weights=weights)
+    smooth = temporal_sigma is not None and X0.shape[0] > 1
+    ens = gen.map_
+    Z, first_weights = 0.0, None
+    for k, (lmap, wk) in enumerate(zip(ens.maps, ens.weights)):
+        Xf, weights = X0, None
+        if obs is not None and walk and X0.shape[0] > 1:
+            Xf, weights = hidden_marker_weights(X0, obs, times_s, lmap.noise, gen.marker_var_)
+        bar = _ensemble_progress(progress, k, len(ens.maps))
+        Zk = solve_frames(Xf, obs, lmap, gen.prior_, lo, hi, weights=weights, progress=None if smooth else bar)
+        if smooth:
+            Zk = smooth_frames(Xf, obs, lmap, gen.prior_, lo, hi, times_s=times_s,
+                               temporal_sigma=float(temporal_sigma), Y0=Zk, weights=weights, progress=bar)
+        Z = Z + wk * Zk
+        if k == 0:
+            first_weights = weights
+    if first_weights is None:
+        first_weights = observed.astype(np.float64)
+    return GenerativeSourceMap(Z=Z, X=reconstruct_markers(gen, Z), weights=first_weights)
 
 
 def map_source(gen, X: np.ndarray, observed: np.ndarray, *, times_s: np.ndarray, mode: str = "online",
