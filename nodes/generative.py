@@ -1,9 +1,10 @@
 """The generative model family (``Retargeter()``'s default), one node per step.
 
-Training:  StandardizeTargets -> FitPosePrior -> MarkerPCA -> FitLinearMap (leave-one-out (σ², τ), then the map;
-           assembles the fitted Retargeter, as ``Retargeter().fit`` on the same TrainingData)
+Training:  StandardizeTargets -> FitPosePrior -> MarkerPCA -> FitLinearMap (batched leave-one-out over (σ², λ), the
+           best settings' maps averaged, the variance calibration; assembles the fitted Retargeter, as
+           ``Retargeter().fit`` on the same TrainingData)
 Mapping:   GenerativeSourceMap (bounded MAP per frame / whole shot, cleaned markers) -> GenerativeTargetMap
-           (parameters, Laplace variance and std); GenerativeCompletePose (posing completion).
+           (parameters, calibrated variance and std); GenerativeCompletePose (posing completion).
 Each node calls the step functions of ``usdretarget.model.generative`` (or the fitted estimator's public
 methods); markers in meters.  The trained model travels as a ``GenerativeModel``.
 """
@@ -132,8 +133,8 @@ class FitPosePrior(Node):
 
 class MarkerPCA(Node):
     type_name = "MarkerPCA"
-    version = 1
-    doc = "Principal axes of all mocap frames (labelled + unlabelled): the shape of the linear map's prior."
+    version = 2
+    doc = "The 30 principal axes of all mocap frames (labelled + unlabelled): the space the linear map works in."
     inputs = (Port("training", "TrainingData", required=True),)
     outputs = (Port("markerSpace", "MarkerSpace"),)
 
@@ -152,9 +153,10 @@ class MarkerPCA(Node):
 
 class FitLinearMap(Node):
     type_name = "FitLinearMap"
-    version = 1
-    doc = ("Markers as a linear function of the standardised pose: (σ², τ) by leave-one-out over the labelled "
-           "pairs (each scored by the bounded MAP solve), then the posterior-mean map; outputs the fitted model.")
+    version = 2
+    doc = ("Markers as a linear function of the standardised pose (a ridge per marker principal component): every "
+           "(σ², λ) scored by a batched leave-one-out over the labelled pairs (each by the bounded MAP solve), the "
+           "8 best settings' maps averaged, the variance calibrated on the left-out errors; outputs the fitted model.")
     inputs = (
         Port("training", "TrainingData", required=True),
         Port("targets", "StandardizedTargets", required=True),
@@ -163,7 +165,7 @@ class FitLinearMap(Node):
         Port("channelWeighting", "token", _gen_default("channel_weighting"), choices=("range", "none"),
              doc="'range': weight channels by their unit-free relevance; 'none': all alike"),
         Port("noise", "double", -1.0, doc="σ² in meters² (negative: leave-one-out, with tau)"),
-        Port("tau", "double", -1.0, doc="prior scale of the map (negative: leave-one-out, with noise)"),
+        Port("tau", "double", -1.0, doc="ridge penalty λ of the map (negative: leave-one-out, with noise)"),
         Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory", suffixes=USD_SUFFIXES, output_file=True),
     )
     outputs = (Port("model", GENERATIVE_MODEL, doc="a fitted generative-family estimator (GenerativeEstimator)"),)
@@ -180,7 +182,7 @@ class FitLinearMap(Node):
         fixed = {} if noise < 0 else {"noise": float(noise), "tau": float(tau)}
         try:
             rel, F, cw = channel_weights(tg.Yn_all, str(channelWeighting))
-            with ctx.bar(None if fixed else tg.Yn_l.shape[0], "fitting") as bar:  # leave-one-out: one per label
+            with ctx.bar(None if fixed else tg.Yn_l.shape[0], "fitting") as bar:  # leave-one-out over the labels
                 lmap, scores = fit_map(ms.X_l, tg.Yn_l, ms.pca, pm.prior, pm.lower, pm.upper, features=F,
                                        channel_weights=cw, progress=bar, **fixed)
         except ValueError as exc:
@@ -205,7 +207,7 @@ class FitLinearMap(Node):
 
 class GenerativeSourceMap(Node):
     type_name = "GenerativeSourceMap"
-    version = 1
+    version = 2
     doc = ("Bounded MAP pose of every frame ('online': per frame, hidden markers as their last seen value; "
            "'independent': frames alone; 'offline': whole shot with a temporal term) and the cleaned markers "
            "(the model's markers: observed ones denoised, occlusions filled) written beside the capture.")
@@ -250,9 +252,9 @@ class GenerativeSourceMap(Node):
 
 class GenerativeTargetMap(Node):
     type_name = "GenerativeTargetMap"
-    version = 1
-    doc = ("Character parameters from the standardised poses, with the Laplace posterior variance of the MAP "
-           "(mean over channels, standardised) and the std of each parameter (parameter units).")
+    version = 2
+    doc = ("Character parameters from the standardised poses, with the calibrated posterior variance (mean over "
+           "channels, standardised) and the std of each parameter (parameter units).")
     inputs = (model_input(GENERATIVE_MODEL), Port("latents", "GenerativeLatents", required=True))
     outputs = (
         Port("animation", "ParameterTrack", doc="values (T, P) in parameter units at the shot's time codes"),

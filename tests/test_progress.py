@@ -69,7 +69,8 @@ def test_generative_fit_reports_each_left_out_pair_and_is_bit_identical(data, fi
     rec = Recorder()
     with_cb = _fit("generative", data, rec)
     rec.check(total=len(LABEL_FRAMES))
-    assert [d for d, _ in rec.calls] == list(range(1, len(LABEL_FRAMES) + 1))  # one call per left-out pair
+    done = [d for d, _ in rec.calls]  # one call per batch of left-out pairs, ending with all of them
+    assert len(done) > 1 and done == sorted(set(done)) and done[-1] == len(LABEL_FRAMES)
     plain = fitted["generative"].model_
     assert np.array_equal(with_cb.model_.loo_scores_, plain.loo_scores_)
     assert np.array_equal(with_cb.model_.map_.W, plain.map_.W) and np.array_equal(with_cb.model_.map_.b, plain.map_.b)

@@ -114,7 +114,7 @@ def test_linear_map_recovers_exact_map_with_weak_prior():
     std = standardize_targets(Y)
     Yn = std.transform(Y)
     pca = marker_pca(X)
-    lm = fit_linear_map(X[:60], Yn[:60], pca, noise=1e-10 * pca.variances[0], tau=1.0)
+    lm = fit_linear_map(X[:60], Yn[:60], pca, noise=1e-10 * pca.variances[0], tau=1e-10)
     np.testing.assert_allclose(Yn[60:] @ lm.W.T + lm.b, X[60:], atol=1e-5)
 
 
