@@ -158,13 +158,14 @@ def main(argv=None) -> int:
         rows.append((f"map {T} frames, {mode}", t_map, 1e3 * t_map / T, mem, err))
     r.set_params(mode="online")
 
-    # the default family (generative, Retargeter()) on the same data: fit (leave-one-out dominates) and mapping
+    # the default family (generative, Retargeter()) on the same data: fit (the batched leave-one-out over the
+    # (σ², λ) grid dominates, then the averaged maps and the calibration) and mapping
     def fit_default():
         return Retargeter(random_state=0).fit(data["X_l"], data["Y_l"], data["X_u"], data["Y_u"],
                                               labeled_index_x=data["labeled_index"])
 
     t_gen_fit, rg = timed(fit_default, args.repeat)
-    results["generative"] = {"fit_seconds": t_gen_fit, "mapping": {}}
+    results["generative"] = {"fit_seconds": t_gen_fit, "averaged_maps": len(rg.model_.map_.maps), "mapping": {}}
     rows.append(("default Retargeter() fit (generative family)", t_gen_fit, None, None, None))
     for mode in ("online", "independent") + (("offline",) if args.generative_offline else ()):
         rg.set_params(mode=mode)
@@ -212,12 +213,13 @@ def main(argv=None) -> int:
         rows.append((f"training latent_dim='auto' (-> {ra.latent_dim_})", t_auto, None, None, None))
         rows.append((f"map {T} frames, online, dz={ra.latent_dim_}", t_map, 1e3 * t_map / T, None, results["auto"]["rms"]))
 
-    targets = {"training_s": 0.5, "offline_ms_per_frame": 0.5, "online_ms_per_frame": 2.0}
+    targets = {"training_s": 0.5, "offline_ms_per_frame": 0.5, "online_ms_per_frame": 2.0, "default_fit_s": 0.5}
     results["targets"] = targets
     results["meets_targets"] = {
         "training": train_s <= targets["training_s"],
         "offline": results["mapping"]["offline"]["ms_per_frame"] <= targets["offline_ms_per_frame"],
         "online": results["mapping"]["online"]["ms_per_frame"] <= targets["online_ms_per_frame"],
+        "default_fit": t_gen_fit <= targets["default_fit_s"],
     }
 
     print(f"{'step':44s} {'seconds':>9s} {'ms/frame':>9s} {'peak MB':>8s} {'RMS':>8s}")

@@ -64,12 +64,15 @@ def _fallback(H, g, lo, hi):
     return res.x
 
 
-def solve_box_qp(H, g, lo=None, hi=None, *, max_iter: int = 30, tol: float = 1e-9, chunk: int = 2048) -> np.ndarray:
+def solve_box_qp(H, g, lo=None, hi=None, *, max_iter: int = 30, tol: float = 1e-9, chunk: int = 2048,
+                 y0: np.ndarray | None = None) -> np.ndarray:
     """Minimise 1/2 yᵀ H_k y − g_kᵀ y inside [lo, hi] for every row k of ``g`` (K, d); returns Y (K, d).
 
     H: (d, d) or (K, d, d) symmetric positive definite.  lo, hi: (d,) or None (unbounded); lo ≤ hi required.
     ``tol`` is the KKT tolerance relative to max(1, |y|∞); rows failing it after ``max_iter`` active-set iterations
     are re-solved exactly one by one (logged at debug level).  ``chunk`` bounds the memory of the batched solves.
+    y0 (K, d): optional guess (e.g. a similar problem's solution): its bounds at lo / hi are the first active sets
+    instead of the unconstrained optimum's (fewer iterations; the same optimum).
     """
     g = np.atleast_2d(np.asarray(g, dtype=np.float64))
     K, d = g.shape
@@ -83,20 +86,26 @@ def solve_box_qp(H, g, lo=None, hi=None, *, max_iter: int = 30, tol: float = 1e-
     out = np.empty((K, d))
     for start in range(0, K, chunk):
         sl = slice(start, min(K, start + chunk))
-        out[sl] = _solve_chunk(Hs_all[sl], g[sl], lo, hi, max_iter, tol)
+        out[sl] = _solve_chunk(Hs_all[sl], g[sl], lo, hi, max_iter, tol,
+                               None if y0 is None else np.asarray(y0, dtype=np.float64)[sl])
     return out
 
 
-def _solve_chunk(Hs, g, lo, hi, max_iter, tol):
+def _solve_chunk(Hs, g, lo, hi, max_iter, tol, y0=None):
     K, d = g.shape
     if d == 0:
         return np.zeros((K, 0))
-    # Start from the unconstrained optimum; its violated bounds are the first active-set guess.
-    y = np.linalg.solve(Hs, g[:, :, None])[:, :, 0]
     c = float(np.mean(np.abs(np.diagonal(Hs, axis1=1, axis2=2)))) or 1.0
+    if y0 is None:
+        # Start from the unconstrained optimum; its violated bounds are the first active-set guess.
+        y = np.linalg.solve(Hs, g[:, :, None])[:, :, 0]
+        at_lo = y < lo
+        at_hi = y > hi
+    else:  # the guess's bounds
+        y = np.array(y0, dtype=np.float64)
+        at_lo = y <= lo
+        at_hi = (y >= hi) & ~at_lo
     lam = np.zeros_like(y)  # lam = H y − g (gradient); ≥ 0 at an active lower bound, ≤ 0 at an active upper bound
-    at_lo = y < lo
-    at_hi = y > hi
     done = np.zeros(K, dtype=bool)
     for _ in range(max_iter):
         free = ~(at_lo | at_hi)

@@ -77,35 +77,43 @@ def _frame_groups(X, observed, weights, lmap: LinearMap, prior: PosePrior):
     binary = np.all((weights == 0.0) | (weights == 1.0), axis=1)
     rows_b = np.flatnonzero(binary)
     if rows_b.size:
-        patterns, inverse = np.unique(weights[rows_b] > 0, axis=0, return_inverse=True)
+        seen = weights[rows_b] > 0
+        packed = np.ascontiguousarray(np.packbits(seen, axis=1))  # one byte string per observation pattern
+        _, first, inverse = np.unique(packed.view(np.dtype((np.void, packed.shape[1]))).ravel(), return_index=True,
+                                      return_inverse=True)
         inverse = np.asarray(inverse).reshape(-1)
-        for p, obs in enumerate(patterns):
+        for p, f in enumerate(first):
             rows = rows_b[inverse == p]
-            cols = np.flatnonzero(obs)
+            cols = np.flatnonzero(seen[f])
             H, g = _map_system(lmap.W[cols], X[np.ix_(rows, cols)] - lmap.b[cols], lmap.noise, prior)
             yield rows, H, g
     rows_w = np.flatnonzero(~binary)
+    if rows_w.size:
+        H_all, _ = _map_system(lmap.W, X[:0] - lmap.b, lmap.noise, prior)
     for start in range(0, rows_w.size, 256):
         rows = rows_w[start:start + 256]
-        w = weights[rows] / lmap.noise  # (k, dx)
-        H = np.einsum("jd,kj,je->kde", lmap.W, w, lmap.W) + prior.precision
-        g = (w * (X[rows] - lmap.b)) @ lmap.W + prior.precision @ prior.mean
+        w = weights[rows]  # (k, dx)
+        cols = np.flatnonzero(np.any(w < 1.0, axis=0))  # only coordinates below full weight change the Hessian
+        Wc = lmap.W[cols]
+        H = H_all - (Wc.T[None] * ((1.0 - w[:, cols]) / lmap.noise)[:, None, :]) @ Wc
+        g = (w / lmap.noise * (X[rows] - lmap.b)) @ lmap.W + prior.precision @ prior.mean
         yield rows, 0.5 * (H + np.swapaxes(H, 1, 2)), g
 
 
 def solve_frames(X: np.ndarray, observed: np.ndarray | None, lmap: LinearMap, prior: PosePrior, lo, hi, *,
-                 weights: np.ndarray | None = None, progress=None) -> np.ndarray:
+                 weights: np.ndarray | None = None, progress=None, Y0: np.ndarray | None = None) -> np.ndarray:
     """Bounded MAP pose of every frame: X (T, dx) scene units, observed (T, dx) bool or None (all) -> Yn (T, d).
 
     Unobserved coordinates are never read (their rows of the map are dropped).  ``weights`` (T, dx), when given,
     replaces ``observed``: the precision of each coordinate relative to 1/σ² (0 = unobserved).  Frames sharing an
     observation pattern share one Hessian; a frame with nothing observed gets the prior's bounded mode.
-    progress: optional ``progress(done, T)`` after each group of frames solved (observes only).
+    progress: optional ``progress(done, T)`` after each group of frames solved (observes only).  Y0 (T, d):
+    optional guess of the poses (e.g. another averaged map's), only to start the box QP's active sets.
     """
     out = np.empty((X.shape[0], lmap.W.shape[1]))
     done = 0
     for rows, H, g in _frame_groups(X, observed, weights, lmap, prior):
-        out[rows] = solve_box_qp(H, g, lo, hi)
+        out[rows] = solve_box_qp(H, g, lo, hi, y0=None if Y0 is None else Y0[rows])
         done += rows.size
         if progress is not None:
             progress(done, X.shape[0])
@@ -225,13 +233,14 @@ def solve_shot(gen, X: np.ndarray, observed: np.ndarray, times_s: np.ndarray, *,
     lo, hi = gen.lower_, gen.upper_
     smooth = temporal_sigma is not None and X0.shape[0] > 1
     ens = gen.map_
-    Z, first_weights = 0.0, None
+    Z, first_weights, Zk = 0.0, None, None
     for k, (lmap, wk) in enumerate(zip(ens.maps, ens.weights)):
         Xf, weights = X0, None
         if obs is not None and walk and X0.shape[0] > 1:
             Xf, weights = hidden_marker_weights(X0, obs, times_s, lmap.noise, gen.marker_var_)
         bar = _ensemble_progress(progress, k, len(ens.maps))
-        Zk = solve_frames(Xf, obs, lmap, gen.prior_, lo, hi, weights=weights, progress=None if smooth else bar)
+        Zk = solve_frames(Xf, obs, lmap, gen.prior_, lo, hi, weights=weights, progress=None if smooth else bar,
+                          Y0=Zk)  # the previous map's poses start the active sets
         if smooth:
             Zk = smooth_frames(Xf, obs, lmap, gen.prior_, lo, hi, times_s=times_s,
                                temporal_sigma=float(temporal_sigma), Y0=Zk, weights=weights, progress=bar)
