@@ -208,9 +208,10 @@ class FitLinearMap(Node):
 class GenerativeSourceMap(Node):
     type_name = "GenerativeSourceMap"
     version = 2
-    doc = ("Bounded MAP pose of every frame ('online': per frame, hidden markers as their last seen value; "
-           "'independent': frames alone; 'offline': whole shot with a temporal term) and the cleaned markers "
-           "(the model's markers: observed ones denoised, occlusions filled) written beside the capture.")
+    doc = ("Bounded MAP pose of every frame, averaged over the model's maps ('online': per frame, hidden markers as "
+           "their last seen value; 'independent': frames alone; 'offline': whole shot with a temporal term) and the "
+           "cleaned markers (the model's markers: observed ones denoised, occlusions filled) written beside the "
+           "capture.")
     writes_output = True
     inputs = (
         model_input(GENERATIVE_MODEL),
