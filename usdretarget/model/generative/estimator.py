@@ -51,8 +51,9 @@ class GenerativeEstimator(RetargetEstimator):
     pose_prior_weight=0.5      multiplier of the pose prior's precision.
     pose_prior_shrinkage=0.05  shrinkage of the pose covariance towards I, in [0, 1].
     range_margin=0.0           widening of each channel's seen range (fraction of its width; None: unbounded).
-    noise_grid, tau_grid       leave-one-out candidates of σ² (relative to the largest mocap variance) and τ.
-    noise, tau                 fix σ² (scene units²) and τ instead of selecting them (both or neither).
+    noise_grid, tau_grid       leave-one-out candidates of σ² (relative to the largest mocap principal variance)
+                               and of the ridge penalty λ; the 8 best settings' maps are averaged.
+    noise, tau                 fix σ² (scene units²) and λ instead of selecting them (both or neither).
     channel_weighting="range"  "range" or "none" (see ``GenerativeRetargeter``).
     temporal_sigma=30.0        mode="offline": σ_t, standardised target units per second (inf: no temporal term).
     mode="online"              "online": per-frame MAP, hidden markers as their last seen value with a growing
@@ -103,8 +104,8 @@ class GenerativeEstimator(RetargetEstimator):
         """Train on labelled pairs X_l (l, dx), Y_l (l, dy) (scene units, complete) and every unlabelled source
         frame (X_unlabeled (m0, dx)) and target pose (Y_unlabeled (n0, dy)) given; rows named by labeled_index_x /
         _y (the labelled frames inside the unlabelled data) are left out of them.  callback is a GPLVM training
-        hook (not called).  progress: optional ``progress(done, total)``, called after each leave-one-out pair of
-        the (σ², τ) selection, the slow part (e.g. a ``usdretarget.progress.Progress`` bar); it only observes."""
+        hook (not called).  progress: optional ``progress(done, total)``, called after each batch of left-out pairs
+        of the (σ², λ) selection (e.g. a ``usdretarget.progress.Progress`` bar); it only observes."""
         s = self._settings()
         X_l = check_matrix(X_l, "X_l")
         Y_l = check_matrix(Y_l, "Y_l")
@@ -163,7 +164,8 @@ class GenerativeEstimator(RetargetEstimator):
         """Parameters from standardised poses: Z (T, dz) or a MappedSource -> Y (T, dy) (and the posterior variance
         (T,), standardised units, with return_var; the per-parameter std (T, dy) with return_std).
 
-        The variance is the Laplace posterior of the per-frame MAP; it depends only on which markers the poses were
+        The variance is the averaged maps' Laplace posterior, calibrated per channel by leave-one-out; it depends
+        only on which markers the poses were
         solved from: a MappedSource carries them (its weights), ``observed`` (T, dx) bool or relative precisions
         gives them for a bare Z (None: every marker)."""
         self._check_fitted()

@@ -6,14 +6,14 @@ alone (``hidden`` / ``temporal_sigma`` choose the mapping).
 Model, in the per-channel standardised target space yₙ = (y − mean) / std:
 - pose prior:   yₙ ~ N(m, C), fitted to the unlabelled target poses together with the labelled ones
   (``fit_pose_prior``); every pose also lies inside the range of values seen for each channel (``seen_bounds``);
-- markers:      x = W yₙ + b + ε, ε ~ N(0, σ² I) (scene units), the linear map learnt from the labelled pairs with
-  the Gaussian prior  rows of Uᵀ W ~ N(0, τ s_r / d_y · I)  where U, s are the principal axes and variances of all
-  mocap frames (labelled + unlabelled, ``marker_pca``): the map can only move markers the way the actor's face
-  moves, in proportion to how much it moves that way.  Its posterior mean is a ridge regression with one penalty
-  per principal axis, λ_r = σ² d_y / (τ s_r) (``fit_linear_map``);
-- the two hyper-parameters (σ², τ) are chosen by leave-one-out over the labelled pairs, scoring each left-out pose
-  by the same bounded MAP solve used at run time (``loo_select``);
-- each frame is retargeted as the bounded MAP pose inside the seen range (``source_map``).
+- markers:      x = W yₙ + b + ε, ε ~ N(0, σ² I) (scene units), the linear map learnt from the labelled pairs in
+  the 30 principal axes V of all mocap frames (labelled + unlabelled, ``marker_pca``): W = V B, one ridge
+  regression per axis j with penalty λ / v_j (v_j its normalised variance) and a free intercept
+  (``fit_linear_map``): the map can only move markers the way the actor's face moves;
+- every (σ², λ) of the grid is scored by a batched leave-one-out over the labelled pairs, each left-out pose solved
+  by the same bounded MAP used at run time (``loo_select``); the maps of the 8 best settings are averaged and the
+  variance is calibrated on the left-out errors (``fit_map``);
+- each frame is retargeted as the bounded MAP pose inside the seen range under each map, averaged (``source_map``).
 
 Conventions: rows are frames/poses; markers flatten as X[t, 3m + c] in scene units; times are seconds.
 """
@@ -42,8 +42,8 @@ class GenerativeRetargeter:
       prior_weight     multiplier of the prior precision
       range_margin     widening of each channel's seen range, as a fraction of its width (None: unbounded)
       noise_grid       σ² candidates relative to the largest mocap principal variance (leave-one-out)
-      tau_grid         prior-scale candidates of the map (leave-one-out)
-      noise, tau       fix them instead of selecting (both or neither)
+      tau_grid         ridge penalty λ candidates of the map (leave-one-out)
+      noise, tau       fix σ² (scene units²) and λ instead of selecting (both or neither): one map
       temporal_sigma   None (per-frame, default) or σ_t in standardised target units per second: whole-shot
                        smoothing in predict
       frame_rate       frames per second when predict gets times=None
