@@ -117,7 +117,10 @@ class Retargeter(abc.ABC):
         params = json.loads(str(np.asarray(d["params_json"])))
         if params.get("config") is None:
             params["config"] = family  # files written before the family packages may record config=None
-        resolved, kw = resolve_config(**{k: v for k, v in params.items() if k in _ALL_PARAMS})
+        # only this family's settings: older files also recorded the other family's (then) defaults, which never
+        # applied to this model and may differ from today's defaults
+        own = set(FAMILIES[family].PARAMS) if family in FAMILIES else _ALL_PARAMS
+        resolved, kw = resolve_config(**{k: v for k, v in params.items() if k in own})
         if resolved != family:
             raise ValueError(f"d: config {params['config']!r} is not of the {family!r} family it was saved as")
         cls = FAMILIES[family]

@@ -72,7 +72,7 @@ class GenerativeEstimator(RetargetEstimator):
     FAMILY = "generative"
     PARAMS = tuple(GENERATIVE_PARAMS) + ("mode", "frame_rate", "config", "random_state")
 
-    def __init__(self, pose_prior_weight=1.0, pose_prior_shrinkage=1e-3, range_margin=0.0,
+    def __init__(self, pose_prior_weight=0.5, pose_prior_shrinkage=0.05, range_margin=0.0,
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise=None, tau=None,
                  channel_weighting="range", temporal_sigma=DEFAULT_TEMPORAL_SIGMA, mode="online",
                  frame_rate=30.0, config="generative", random_state=None):

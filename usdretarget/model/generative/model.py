@@ -55,7 +55,7 @@ class GenerativeRetargeter:
     n_features_in_ (dx), n_targets_ (dy).
     """
 
-    def __init__(self, *, prior_shrinkage: float = 1e-3, prior_weight: float = 1.0, range_margin: float | None = 0.0,
+    def __init__(self, *, prior_shrinkage: float = 0.05, prior_weight: float = 0.5, range_margin: float | None = 0.0,
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise: float | None = None,
                  tau: float | None = None, temporal_sigma: float | None = None, frame_rate: float = 30.0,
                  channel_weighting: str = "range", hidden: str = "walk"):
