@@ -6,14 +6,14 @@ alone (``hidden`` / ``temporal_sigma`` choose the mapping).
 Model, in the per-channel standardised target space yₙ = (y − mean) / std:
 - pose prior:   yₙ ~ N(m, C), fitted to the unlabelled target poses together with the labelled ones
   (``fit_pose_prior``); every pose also lies inside the range of values seen for each channel (``seen_bounds``);
-- markers:      x = W yₙ + b + ε, ε ~ N(0, σ² I) (scene units), the linear map learnt from the labelled pairs with
-  the Gaussian prior  rows of Uᵀ W ~ N(0, τ s_r / d_y · I)  where U, s are the principal axes and variances of all
-  mocap frames (labelled + unlabelled, ``marker_pca``): the map can only move markers the way the actor's face
-  moves, in proportion to how much it moves that way.  Its posterior mean is a ridge regression with one penalty
-  per principal axis, λ_r = σ² d_y / (τ s_r) (``fit_linear_map``);
-- the two hyper-parameters (σ², τ) are chosen by leave-one-out over the labelled pairs, scoring each left-out pose
-  by the same bounded MAP solve used at run time (``loo_select``);
-- each frame is retargeted as the bounded MAP pose inside the seen range (``source_map``).
+- markers:      x = W yₙ + b + ε, ε ~ N(0, σ² I) (scene units), the linear map learnt from the labelled pairs in
+  the 30 principal axes V of all mocap frames (labelled + unlabelled, ``marker_pca``): W = V B, one ridge
+  regression per axis j with penalty λ / v_j (v_j its normalised variance) and a free intercept
+  (``fit_linear_map``): the map can only move markers the way the actor's face moves;
+- every (σ², λ) of the grid is scored by a batched leave-one-out over the labelled pairs, each left-out pose solved
+  by the same bounded MAP used at run time (``loo_select``); the maps of the 8 best settings are averaged and the
+  variance is calibrated on the left-out errors (``fit_map``);
+- each frame is retargeted as the bounded MAP pose inside the seen range under each map, averaged (``source_map``).
 
 Conventions: rows are frames/poses; markers flatten as X[t, 3m + c] in scene units; times are seconds.
 """
@@ -24,7 +24,7 @@ import numpy as np
 
 from ..normalize import Normalizer
 from ..validation import check_mask, check_matrix, check_same_rows
-from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID, LinearMap, fit_map
+from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID, LinearMap, MapEnsemble, as_ensemble, fit_map
 from .init import CHANNEL_WEIGHTINGS, MarkerPCA, channel_weights, marker_pca
 from .normalize import standardize_targets
 from .prior import PosePrior, fit_pose_prior, pose_bounds
@@ -42,15 +42,16 @@ class GenerativeRetargeter:
       prior_weight     multiplier of the prior precision
       range_margin     widening of each channel's seen range, as a fraction of its width (None: unbounded)
       noise_grid       σ² candidates relative to the largest mocap principal variance (leave-one-out)
-      tau_grid         prior-scale candidates of the map (leave-one-out)
-      noise, tau       fix them instead of selecting (both or neither)
+      tau_grid         ridge penalty λ candidates of the map (leave-one-out)
+      noise, tau       fix σ² (scene units²) and λ instead of selecting (both or neither): one map
       temporal_sigma   None (per-frame, default) or σ_t in standardised target units per second: whole-shot
                        smoothing in predict
       frame_rate       frames per second when predict gets times=None
       hidden           "walk" (default) or "drop": how predict treats hidden markers (see predict)
       channel_weighting "range" (default): the map's prior and the leave-one-out score weight each channel by its
                        unit-free relevance (channel_relevance); "none": every standardised channel alike
-    Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (LinearMap), noise_, tau_, loo_scores_,
+    Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (MapEnsemble: the averaged maps and the variance calibration), noise_, tau_ (the best
+    setting), loo_scores_,
     n_features_in_ (dx), n_targets_ (dy).
     """
 
@@ -146,7 +147,7 @@ class GenerativeRetargeter:
         ``GenerativeRetargeter.from_arrays`` rebuilds a model with identical predictions."""
         if not hasattr(self, "map_"):
             raise ValueError("GenerativeRetargeter is not fitted: call fit first")
-        d = {"format_version": 1, "model": "generative"}
+        d = {"format_version": 1, "model": "generative"}  # ens_* / calib_scale: added keys (older dicts load)
         for k in self._HYPER:
             v = getattr(self, k)
             d[f"param_{k}"] = "none" if v is None else (np.asarray(v, dtype=np.float64) if k.endswith("grid") else v)
@@ -158,6 +159,9 @@ class GenerativeRetargeter:
             "pca_mean": self.pca_.mean, "pca_components": self.pca_.components, "pca_variances": self.pca_.variances,
             "marker_var": self.marker_var_, "relevance": self.relevance_,
             "map_W": lm.W, "map_b": lm.b, "map_noise": lm.noise, "map_tau": lm.tau,
+            "ens_W": np.stack([m.W for m in lm.maps]), "ens_b": np.stack([m.b for m in lm.maps]),
+            "ens_noise": np.array([m.noise for m in lm.maps]), "ens_tau": np.array([m.tau for m in lm.maps]),
+            "ens_weight": np.asarray(lm.weights, dtype=np.float64), "calib_scale": np.asarray(lm.scale),
             "n_features_in": self.n_features_in_, "n_targets": self.n_targets_,
         })
         return d
@@ -188,8 +192,14 @@ class GenerativeRetargeter:
         m.pca_ = MarkerPCA(mean=np.asarray(d["pca_mean"]), components=np.asarray(d["pca_components"]),
                            variances=np.asarray(d["pca_variances"]))
         m.marker_var_, m.relevance_ = np.asarray(d["marker_var"]), np.asarray(d["relevance"])
-        m.map_ = LinearMap(W=np.asarray(d["map_W"]), b=np.asarray(d["map_b"]), noise=float(d["map_noise"]),
-                           tau=float(d["map_tau"]))
+        if "ens_W" in d:
+            maps = [LinearMap(W=np.asarray(W), b=np.asarray(b), noise=float(nz), tau=float(t))
+                    for W, b, nz, t in zip(d["ens_W"], d["ens_b"], d["ens_noise"], d["ens_tau"])]
+            m.map_ = MapEnsemble(maps=maps, weights=np.asarray(d["ens_weight"], dtype=np.float64),
+                                 scale=np.asarray(d["calib_scale"], dtype=np.float64))
+        else:  # written before model averaging: one map, uncalibrated variance
+            m.map_ = as_ensemble(LinearMap(W=np.asarray(d["map_W"]), b=np.asarray(d["map_b"]),
+                                           noise=float(d["map_noise"]), tau=float(d["map_tau"])))
         m.noise_, m.tau_, m.loo_scores_ = m.map_.noise, m.map_.tau, None
         m.n_features_in_, m.n_targets_ = int(d["n_features_in"]), int(d["n_targets"])
         return m
@@ -198,11 +208,12 @@ class GenerativeRetargeter:
 def assemble_generative(*, standardizer, prior, lower, upper, pca, marker_var, relevance, linear_map,
                         loo_scores=None, **hyper) -> GenerativeRetargeter:
     """A fitted GenerativeRetargeter from the results of its fit steps (the attributes ``fit`` sets), for graphs
-    that run the steps one node each.  ``hyper``: its constructor keywords (prior_shrinkage, prior_weight, ...)."""
+    that run the steps one node each; linear_map a MapEnsemble (``fit_map``) or one LinearMap.  ``hyper``: its constructor keywords (prior_shrinkage, prior_weight, ...)."""
     gen = GenerativeRetargeter(**hyper)
     gen.standardizer_, gen.prior_ = standardizer, prior
     gen.lower_, gen.upper_ = np.asarray(lower, dtype=np.float64), np.asarray(upper, dtype=np.float64)
     gen.pca_, gen.marker_var_, gen.relevance_ = pca, np.asarray(marker_var, dtype=np.float64), relevance
-    gen.map_, gen.noise_, gen.tau_, gen.loo_scores_ = linear_map, linear_map.noise, linear_map.tau, loo_scores
-    gen.n_features_in_, gen.n_targets_ = int(linear_map.W.shape[0]), int(standardizer.mean.shape[0])
+    ens = as_ensemble(linear_map)
+    gen.map_, gen.noise_, gen.tau_, gen.loo_scores_ = ens, ens.noise, ens.tau, loo_scores
+    gen.n_features_in_, gen.n_targets_ = int(ens.maps[0].W.shape[0]), int(standardizer.mean.shape[0])
     return gen
