@@ -84,10 +84,13 @@ def test_capture_completion_is_the_frames_map_with_the_given_fixed(generative, d
     lo, hi = gen.lower_.copy(), gen.upper_.copy()
     lo[known[st.active]] = hi[known[st.active]] = yn_k[known[st.active]]
     obs = np.isfinite(x)[None]
-    expect = st.inverse_transform(solve_frames(np.where(obs, x, 0.0), obs, gen.map_, gen.prior_, lo, hi))[0]
+    ens = gen.map_  # the averaged maps: each map's bounded MAP, weighted as the source mapping weights them
+    zn = sum(wk * solve_frames(np.where(obs, x, 0.0), obs, lm, gen.prior_, lo, hi) for lm, wk in zip(ens.maps, ens.weights))
+    expect = st.inverse_transform(zn)[0]
     np.testing.assert_allclose(y[~known], expect[~known], atol=1e-8)
     none = generative.complete_pose(Y[40], np.zeros(DY, bool), markers=X[40])
-    frame = solve_frames(X[40][None], None, gen.map_, gen.prior_, gen.lower_, gen.upper_)
+    frame = sum(wk * solve_frames(X[40][None], None, lm, gen.prior_, gen.lower_, gen.upper_)
+                for lm, wk in zip(ens.maps, ens.weights))
     np.testing.assert_allclose(none, st.inverse_transform(frame)[0], atol=1e-8)
 
 

@@ -121,7 +121,9 @@ def test_shared_parameters_are_the_precision_weighted_blend(face):
     var = (wa * (s_a[:, 2] ** 2 + (mu_a[:, 2] - mu) ** 2) + wb * (s_b[:, 0] ** 2 + (mu_b[:, 0] - mu) ** 2)) / (wa + wb)
     np.testing.assert_allclose(sd[:, 2], np.sqrt(var), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(Yp[:, [0, 1]], mu_a[:, [0, 1]], rtol=0, atol=1e-12)
-    assert np.min((wb / (wa + wb))[40:60]) > np.max((wb / (wa + wb))[:40]) + 0.05
+    # hiding region a's markers cuts its share of the blend at least in half (relative to region b's)
+    ratio = wa / wb
+    assert np.max(ratio[40:60]) < 0.5 * np.min(ratio[:40])
 
 
 def test_deterministic_and_nan_means_unobserved(face, default_fit):
