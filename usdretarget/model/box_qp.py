@@ -40,20 +40,12 @@ def kkt_residual(H, g, y, lo, hi) -> np.ndarray:
     """
     y = np.asarray(y, dtype=np.float64)
     Hs = _as_stack(H, y.shape[0])
-    grad = np.einsum("kij,kj->ki", Hs, y) - g
+    if Hs.shape[0] and Hs.strides[0] == 0:  # shared H: one product
+        grad = y @ Hs[0].T - g
+    else:
+        grad = np.einsum("kij,kj->ki", Hs, y) - g
     proj = np.clip(y - grad, lo, hi)
     return np.max(np.abs(y - proj), axis=1) if y.shape[1] else np.zeros(y.shape[0])
-
-
-def _solve_free(Hs, g, y_fixed, free):
-    """Solve H_FF y_F = g_F − H_FA y_A for every problem at once; active rows of the system become identity."""
-    d = free.shape[1]
-    M = Hs * (free[:, :, None] & free[:, None, :])
-    idx = np.arange(d)
-    M[:, idx, idx] += ~free
-    rhs = g - (Hs @ np.where(free, 0.0, y_fixed)[:, :, None])[:, :, 0]
-    rhs = np.where(free, rhs, y_fixed)
-    return np.linalg.solve(M, rhs[:, :, None])[:, :, 0]
 
 
 def _fallback(H, g, lo, hi):
@@ -91,14 +83,53 @@ def solve_box_qp(H, g, lo=None, hi=None, *, max_iter: int = 30, tol: float = 1e-
     return out
 
 
+def _inverse_stack(Hs):
+    """H⁻¹ of every problem (K, d, d): one inverse when H is shared (a broadcast stack), else batched."""
+    if Hs.shape[0] and Hs.strides[0] == 0:
+        return np.broadcast_to(np.linalg.inv(Hs[0]), Hs.shape)
+    return np.linalg.inv(Hs)
+
+
+def _solve_active(Hinv, y_u, y_fixed, act):
+    """The equality-constrained optimum with the active variables fixed, through H⁻¹: y = y_u + H⁻¹[:, A] μ_A with
+    H⁻¹[A, A] μ_A = y_A − y_u,A (μ = H y − g, zero on the free variables).  Only the |A| × |A| systems are solved
+    (padded to the largest |A| of the batch with identity rows).  Returns (y, μ) (K, d) each."""
+    K, d = y_u.shape
+    m = int(act.sum(axis=1).max()) if K else 0
+    if m == 0:
+        return y_u.copy(), np.zeros_like(y_u)
+    order = np.argsort(~act, axis=1, kind="stable")[:, :m]  # the active indices first, padded by free ones
+    valid = np.take_along_axis(act, order, axis=1)  # (K, m)
+    if Hinv.strides[0] == 0:  # shared H⁻¹ (symmetric): gather its rows
+        Hr = Hinv[0][order]
+    else:
+        Hr = Hinv[np.arange(K)[:, None], order]  # (K, m, d) rows H⁻¹[A, :]
+    S = np.take_along_axis(Hr, order[:, None, :], axis=2)  # (K, m, m) = H⁻¹[A, A]
+    S = np.where(valid[:, :, None] & valid[:, None, :], S, 0.0)
+    idx = np.arange(m)
+    S[:, idx, idx] += ~valid
+    rhs = np.where(valid, np.take_along_axis(y_fixed - y_u, order, axis=1), 0.0)
+    mu = np.linalg.solve(S, rhs[:, :, None])[:, :, 0]
+    y = y_u + np.einsum("kmd,km->kd", Hr, mu)
+    lam = np.zeros_like(y_u)
+    np.put_along_axis(lam, order, np.where(valid, mu, 0.0), axis=1)
+    return y, lam
+
+
 def _solve_chunk(Hs, g, lo, hi, max_iter, tol, y0=None):
     K, d = g.shape
     if d == 0:
         return np.zeros((K, 0))
-    c = float(np.mean(np.abs(np.diagonal(Hs, axis1=1, axis2=2)))) or 1.0
+    shared = Hs.strides[0] == 0
+    c = float(np.mean(np.abs(np.diagonal(Hs[:1] if shared else Hs, axis1=1, axis2=2)))) or 1.0
+    Hinv = _inverse_stack(Hs)
+    if Hinv.strides[0] == 0:  # the unconstrained optimum of every problem
+        y_u = g @ Hinv[0]
+    else:
+        y_u = np.einsum("kij,kj->ki", Hinv, g)
     if y0 is None:
         # Start from the unconstrained optimum; its violated bounds are the first active-set guess.
-        y = np.linalg.solve(Hs, g[:, :, None])[:, :, 0]
+        y = y_u.copy()
         at_lo = y < lo
         at_hi = y > hi
     else:  # the guess's bounds
@@ -108,18 +139,14 @@ def _solve_chunk(Hs, g, lo, hi, max_iter, tol, y0=None):
     lam = np.zeros_like(y)  # lam = H y − g (gradient); ≥ 0 at an active lower bound, ≤ 0 at an active upper bound
     done = np.zeros(K, dtype=bool)
     for _ in range(max_iter):
-        free = ~(at_lo | at_hi)
         y_fixed = np.where(at_lo, lo, np.where(at_hi, hi, 0.0))
-        todo = ~done
-        if todo.all():
-            y = _solve_free(Hs, g, y_fixed, free)
-            lam = (Hs @ y[:, :, None])[:, :, 0] - g
+        act = at_lo | at_hi
+        todo = np.flatnonzero(~done)
+        if todo.size == K:
+            y, lam = _solve_active(Hinv, y_u, y_fixed, act)
         else:
-            H_t, g_t = Hs[todo], g[todo]
-            y_new = _solve_free(H_t, g_t, y_fixed[todo], free[todo])
-            y[todo] = y_new
-            lam[todo] = (H_t @ y_new[:, :, None])[:, :, 0] - g_t
-        lam[free] = 0.0
+            Hi = np.broadcast_to(Hinv[0], (todo.size, d, d)) if shared else Hinv[todo]
+            y[todo], lam[todo] = _solve_active(Hi, y_u[todo], y_fixed[todo], act[todo])
         new_lo = (lam - c * (y - lo)) > 0  # lower multiplier lam ≥ 0
         new_hi = (-lam - c * (hi - y)) > 0  # upper multiplier −lam ≥ 0
         new_lo &= np.isfinite(lo)
