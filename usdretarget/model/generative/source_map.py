@@ -90,14 +90,25 @@ def _frame_groups(X, observed, weights, lmap: LinearMap, prior: PosePrior):
     rows_w = np.flatnonzero(~binary)
     if rows_w.size:
         H_all, _ = _map_system(lmap.W, X[:0] - lmap.b, lmap.noise, prior)
-    for start in range(0, rows_w.size, 256):
-        rows = rows_w[start:start + 256]
-        w = weights[rows]  # (k, dx)
-        cols = np.flatnonzero(np.any(w < 1.0, axis=0))  # only coordinates below full weight change the Hessian
-        Wc = lmap.W[cols]
-        H = H_all - (Wc.T[None] * ((1.0 - w[:, cols]) / lmap.noise)[:, None, :]) @ Wc
-        g = (w / lmap.noise * (X[rows] - lmap.b)) @ lmap.W + prior.precision @ prior.mean
-        yield rows, 0.5 * (H + np.swapaxes(H, 1, 2)), g
+        Pm = prior.precision @ prior.mean
+        # group by the coordinates below full weight: only they change the Hessian (a few per hidden marker)
+        for rows_p, cols in _patterns(weights[rows_w] < 1.0, rows_w):
+            Wc = lmap.W[cols]
+            for start in range(0, rows_p.size, 256):
+                rows = rows_p[start:start + 256]
+                w = weights[rows]  # (k, dx)
+                H = H_all - (Wc.T[None] * ((1.0 - w[:, cols]) / lmap.noise)[:, None, :]) @ Wc
+                g = (w / lmap.noise * (X[rows] - lmap.b)) @ lmap.W + Pm
+                yield rows, 0.5 * (H + np.swapaxes(H, 1, 2)), g
+
+
+def _patterns(mask: np.ndarray, rows: np.ndarray):
+    """Rows grouped by their boolean pattern: mask (k, dx) for ``rows`` (k,) -> [(rows of a pattern, its columns)]."""
+    packed = np.ascontiguousarray(np.packbits(mask, axis=1))
+    _, first, inverse = np.unique(packed.view(np.dtype((np.void, packed.shape[1]))).ravel(), return_index=True,
+                                  return_inverse=True)
+    inverse = np.asarray(inverse).reshape(-1)
+    return [(rows[inverse == p], np.flatnonzero(mask[f])) for p, f in enumerate(first)]
 
 
 def solve_frames(X: np.ndarray, observed: np.ndarray | None, lmap: LinearMap, prior: PosePrior, lo, hi, *,
@@ -140,6 +151,12 @@ def hidden_marker_weights(X: np.ndarray, observed: np.ndarray, times_s: np.ndarr
     X (T, dx) with hidden entries arbitrary (never read), observed (T, dx) bool, times_s (T,) increasing.
     Returns (X_filled (T, dx), weights (T, dx) relative precisions: 1 observed, 0 never seen before, else < 1).
     """
+    return _walk_weights(_walk(X, observed, times_s, marker_var), observed, noise)
+
+
+def _walk(X, observed, times_s, marker_var):
+    """The noise-free part of ``hidden_marker_weights``: (X_filled, seen (T, dx) bool, drift (T, dx) the variance
+    min(q_j · gap_s, v_j) of each pseudo-observation), shared by every averaged map."""
     T = X.shape[0]
     idx = np.where(observed, np.arange(T)[:, None], -1)
     np.maximum.accumulate(idx, axis=0, out=idx)
@@ -151,9 +168,13 @@ def hidden_marker_weights(X: np.ndarray, observed: np.ndarray, times_s: np.ndarr
     inc = np.where(both, (np.diff(np.where(observed, X, 0.0), axis=0) ** 2) / dt[:, None], 0.0)
     q = inc.sum(axis=0) / np.maximum(both.sum(axis=0), 1)
     gap = times_s[:, None] - times_s[last]
-    var = noise + np.minimum(q[None, :] * gap, marker_var[None, :])
-    weights = np.where(observed, 1.0, np.where(seen, noise / var, 0.0))
-    return X_filled, weights
+    return X_filled, seen, np.minimum(q[None, :] * gap, marker_var[None, :])
+
+
+def _walk_weights(walk, observed, noise):
+    X_filled, seen, drift = walk
+    var = noise + drift
+    return X_filled, np.where(observed, 1.0, np.where(seen, noise / var, 0.0))
 
 
 def smooth_frames(X, observed, lmap: LinearMap, prior: PosePrior, lo, hi, *, times_s: np.ndarray,
@@ -234,10 +255,12 @@ def solve_shot(gen, X: np.ndarray, observed: np.ndarray, times_s: np.ndarray, *,
     smooth = temporal_sigma is not None and X0.shape[0] > 1
     ens = gen.map_
     Z, first_weights, Zk = 0.0, None, None
+    walking = obs is not None and walk and X0.shape[0] > 1
+    state = _walk(X0, obs, times_s, gen.marker_var_) if walking else None  # shared by every map
     for k, (lmap, wk) in enumerate(zip(ens.maps, ens.weights)):
         Xf, weights = X0, None
-        if obs is not None and walk and X0.shape[0] > 1:
-            Xf, weights = hidden_marker_weights(X0, obs, times_s, lmap.noise, gen.marker_var_)
+        if walking:
+            Xf, weights = _walk_weights(state, obs, lmap.noise)
         bar = _ensemble_progress(progress, k, len(ens.maps))
         Zk = solve_frames(Xf, obs, lmap, gen.prior_, lo, hi, weights=weights, progress=None if smooth else bar,
                           Y0=Zk)  # the previous map's poses start the active sets
