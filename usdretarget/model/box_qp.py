@@ -57,14 +57,15 @@ def _fallback(H, g, lo, hi):
 
 
 def solve_box_qp(H, g, lo=None, hi=None, *, max_iter: int = 30, tol: float = 1e-9, chunk: int = 2048,
-                 y0: np.ndarray | None = None) -> np.ndarray:
+                 y0: np.ndarray | None = None, Hinv: np.ndarray | None = None) -> np.ndarray:
     """Minimise 1/2 yᵀ H_k y − g_kᵀ y inside [lo, hi] for every row k of ``g`` (K, d); returns Y (K, d).
 
     H: (d, d) or (K, d, d) symmetric positive definite.  lo, hi: (d,) or None (unbounded); lo ≤ hi required.
     ``tol`` is the KKT tolerance relative to max(1, |y|∞); rows failing it after ``max_iter`` active-set iterations
     are re-solved exactly one by one (logged at debug level).  ``chunk`` bounds the memory of the batched solves.
     y0 (K, d): optional guess (e.g. a similar problem's solution): its bounds at lo / hi are the first active sets
-    instead of the unconstrained optimum's (fewer iterations; the same optimum).
+    instead of the unconstrained optimum's (fewer iterations; the same optimum).  Hinv: optional H⁻¹ of the same
+    shape as H when the caller has it cheaper (e.g. by a low-rank update); else it is computed.
     """
     g = np.atleast_2d(np.asarray(g, dtype=np.float64))
     K, d = g.shape
@@ -75,11 +76,13 @@ def solve_box_qp(H, g, lo=None, hi=None, *, max_iter: int = 30, tol: float = 1e-
     Hs_all = _as_stack(H, K)
     if Hs_all.shape[1:] != (d, d):
         raise ValueError(f"H must be ({d}, {d}) per problem, got {Hs_all.shape[1:]}")
+    Hinv_all = None if Hinv is None else _as_stack(Hinv, K)
     out = np.empty((K, d))
     for start in range(0, K, chunk):
         sl = slice(start, min(K, start + chunk))
         out[sl] = _solve_chunk(Hs_all[sl], g[sl], lo, hi, max_iter, tol,
-                               None if y0 is None else np.asarray(y0, dtype=np.float64)[sl])
+                               None if y0 is None else np.asarray(y0, dtype=np.float64)[sl],
+                               None if Hinv_all is None else Hinv_all[sl])
     return out
 
 
@@ -116,13 +119,14 @@ def _solve_active(Hinv, y_u, y_fixed, act):
     return y, lam
 
 
-def _solve_chunk(Hs, g, lo, hi, max_iter, tol, y0=None):
+def _solve_chunk(Hs, g, lo, hi, max_iter, tol, y0=None, Hinv=None):
     K, d = g.shape
     if d == 0:
         return np.zeros((K, 0))
     shared = Hs.strides[0] == 0
     c = float(np.mean(np.abs(np.diagonal(Hs[:1] if shared else Hs, axis1=1, axis2=2)))) or 1.0
-    Hinv = _inverse_stack(Hs)
+    if Hinv is None:
+        Hinv = _inverse_stack(Hs)
     if Hinv.strides[0] == 0:  # the unconstrained optimum of every problem
         y_u = g @ Hinv[0]
     else:

@@ -65,12 +65,12 @@ def _map_system(W_o: np.ndarray, r_o: np.ndarray, noise: float, prior: PosePrior
 
 
 def _frame_groups(X, observed, weights, lmap: LinearMap, prior: PosePrior):
-    """Yield (rows, H, g) of the per-frame MAP systems.  weights (T, dx) relative precisions of each coordinate
+    """Yield (rows, H, g, H⁻¹ or None) of the per-frame MAP systems (H⁻¹ given for per-frame Hessians).  weights (T, dx) relative precisions of each coordinate
     (1 observed, 0 unobserved, in between a pseudo-observation) or None (then ``observed`` or everything)."""
     T = X.shape[0]
     if weights is None and observed is None:
         H, g = _map_system(lmap.W, X - lmap.b, lmap.noise, prior)
-        yield np.arange(T), H, g
+        yield np.arange(T), H, g, None
         return
     if weights is None:
         weights = observed.astype(np.float64)
@@ -86,20 +86,27 @@ def _frame_groups(X, observed, weights, lmap: LinearMap, prior: PosePrior):
             rows = rows_b[inverse == p]
             cols = np.flatnonzero(seen[f])
             H, g = _map_system(lmap.W[cols], X[np.ix_(rows, cols)] - lmap.b[cols], lmap.noise, prior)
-            yield rows, H, g
+            yield rows, H, g, None
     rows_w = np.flatnonzero(~binary)
     if rows_w.size:
         H_all, _ = _map_system(lmap.W, X[:0] - lmap.b, lmap.noise, prior)
+        A = np.linalg.inv(H_all)
         Pm = prior.precision @ prior.mean
         # group by the coordinates below full weight: only they change the Hessian (a few per hidden marker)
         for rows_p, cols in _patterns(weights[rows_w] < 1.0, rows_w):
             Wc = lmap.W[cols]
+            G = Wc @ A  # (c, d)
+            M = G @ Wc.T
             for start in range(0, rows_p.size, 256):
                 rows = rows_p[start:start + 256]
                 w = weights[rows]  # (k, dx)
-                H = H_all - (Wc.T[None] * ((1.0 - w[:, cols]) / lmap.noise)[:, None, :]) @ Wc
+                s_t = (1.0 - w[:, cols]) / lmap.noise  # (k, c) > 0
+                H = H_all - (Wc.T[None] * s_t[:, None, :]) @ Wc
                 g = (w / lmap.noise * (X[rows] - lmap.b)) @ lmap.W + Pm
-                yield rows, 0.5 * (H + np.swapaxes(H, 1, 2)), g
+                # H⁻¹ by Woodbury from H_all⁻¹: A + Gᵀ (diag(1/s) − M)⁻¹ G (only c × c systems)
+                Kc = np.linalg.inv(np.eye(cols.size)[None] / s_t[:, :, None] - M[None])
+                Hinv = A + (G.T[None] @ Kc) @ G
+                yield rows, 0.5 * (H + np.swapaxes(H, 1, 2)), g, 0.5 * (Hinv + np.swapaxes(Hinv, 1, 2))
 
 
 def _patterns(mask: np.ndarray, rows: np.ndarray):
@@ -123,8 +130,8 @@ def solve_frames(X: np.ndarray, observed: np.ndarray | None, lmap: LinearMap, pr
     """
     out = np.empty((X.shape[0], lmap.W.shape[1]))
     done = 0
-    for rows, H, g in _frame_groups(X, observed, weights, lmap, prior):
-        out[rows] = solve_box_qp(H, g, lo, hi, y0=None if Y0 is None else Y0[rows])
+    for rows, H, g, Hinv in _frame_groups(X, observed, weights, lmap, prior):
+        out[rows] = solve_box_qp(H, g, lo, hi, y0=None if Y0 is None else Y0[rows], Hinv=Hinv)
         done += rows.size
         if progress is not None:
             progress(done, X.shape[0])
@@ -136,7 +143,7 @@ def _frame_terms(X, observed, lmap, prior, weights=None):
     T, d = X.shape[0], lmap.W.shape[1]
     Hs = np.empty((T, d, d))
     gs = np.empty((T, d))
-    for rows, H, g in _frame_groups(X, observed, weights, lmap, prior):
+    for rows, H, g, _ in _frame_groups(X, observed, weights, lmap, prior):
         Hs[rows] = H
         gs[rows] = g
     return Hs, gs
