@@ -57,12 +57,17 @@ class LinearMap:
 @dataclass
 class MapEnsemble:
     """The averaged maps: maps (K LinearMaps, best first), weights (K,) summing to 1, scale (d,) the per-channel
-    calibration of the Laplace variance (1: uncalibrated).  W / b are the weighted mean map (the expected markers),
+    calibration of the total variance (1: uncalibrated); design / penalties / map_weight: what the per-frame
+    variance of the map's own uncertainty needs (``map_variance``; None / 0: the Laplace variance alone).  W / b are the weighted mean map (the expected markers),
     noise / tau those of the best setting."""
 
     maps: list
     weights: np.ndarray
     scale: np.ndarray
+    design: np.ndarray | None = None  # (l, d) the labelled regressors z Fᵀ every map was fitted on (None: no map term)
+    penalties: np.ndarray | None = None  # (K, p) each map's ridge penalties λ / v_j
+    map_weight: float = 0.0  # α: weight of the map's own (ridge posterior) variance in the total
+    features: np.ndarray | None = None  # (d, d) F of the regressors z Fᵀ (None: identity)
 
     @property
     def W(self) -> np.ndarray:
@@ -135,12 +140,12 @@ def _loo_maps(U, Zf, pen_grid, features):
 
 def _loo_system(X_l, Yn_l, pca: MarkerPCA, taus, features):
     """The left-out pairs' MAP systems without the noise: G (l, nλ, d, d) = BᵀB and r (l, nλ, d) = Bᵀ(u_i − a) of
-    the map fitted without pair i, for every λ (``_loo_maps``)."""
+    the map fitted without pair i, for every λ (``_loo_maps``), and its B (l, nλ, p, d)."""
     U = (X_l - pca.mean) @ pca.components
     B, a = _loo_maps(U, _features(Yn_l, features), taus[:, None] * pca_penalty_scale(pca)[None, :], features)
     G = np.swapaxes(B, -1, -2) @ B
     G = 0.5 * (G + np.swapaxes(G, -1, -2))
-    return G, (np.swapaxes(B, -1, -2) @ (U[:, None, :] - a)[..., None])[..., 0]
+    return G, (np.swapaxes(B, -1, -2) @ (U[:, None, :] - a)[..., None])[..., 0], B
 
 
 def _loo_hessians(G_i, noises, prior):
@@ -155,7 +160,7 @@ def loo_predictions(X_l, Yn_l, pca: MarkerPCA, prior: PosePrior, lo, hi, noises,
     progress: optional ``progress(done, l)`` after each batch of pairs (observes only).  system: ``_loo_system`` output when already computed."""
     l, d = Yn_l.shape
     noises, taus = np.asarray(noises, dtype=np.float64), np.asarray(taus, dtype=np.float64)
-    G, r = _loo_system(X_l, Yn_l, pca, taus, features) if system is None else system
+    G, r = (_loo_system(X_l, Yn_l, pca, taus, features) if system is None else system)[:2]
     Pm = prior.precision @ prior.mean
     n = noises.size * taus.size
     Zhat = np.empty((l, noises.size, taus.size, d))
@@ -230,6 +235,67 @@ def variance_scale(residuals: np.ndarray, variances: np.ndarray, prior_pairs: fl
     per = np.maximum(per, 1e-2 * pooled)
     return np.exp((l * np.log(per) + prior_pairs * np.log(pooled)) / (l + prior_pairs))
 
+#: candidate weights α of the map's own variance in the total (chosen by the leave-one-out Gaussian likelihood)
+MAP_WEIGHT_GRID = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+
+
+def leverage(design: np.ndarray, Zf: np.ndarray, penalties: np.ndarray) -> np.ndarray:
+    """Ridge leverages h (T, K, p) of regressors Zf (T, d) under a design (n, d) with penalties (K, p): per marker
+    PCA component j, 1/n + (z − z̄)ᵀ (Dᵀ D + pen_kj I)⁻¹ (z − z̄), D the centred design (the free intercept's and
+    the slope's share of the fitted value's variance, in units of the noise variance).  Large far from the
+    labelled poses."""
+    zm = design.mean(axis=0)
+    Dc = design - zm
+    _, S, Rt = np.linalg.svd(Dc, full_matrices=False)
+    keep = S > 1e-10 * max(S.max(initial=0.0), 1e-300)
+    S, Rt = S[keep], Rt[keep]
+    Zc = Zf - zm
+    q2 = (Zc @ Rt.T) ** 2  # (T, r)
+    rest = np.maximum(np.sum(Zc**2, axis=1) - q2.sum(axis=1), 0.0)  # outside the design's span
+    pens = np.asarray(penalties, dtype=np.float64)
+    h = np.einsum("tr,rkp->tkp", q2, 1.0 / (S[:, None, None] ** 2 + pens[None]))
+    return 1.0 / design.shape[0] + h + rest[:, None, None] / pens[None]
+
+
+def map_variance_terms(Hinv: np.ndarray, BT: np.ndarray, noise: float) -> np.ndarray:
+    """(M ∘ M) / σ² (d, p), M = H⁻¹ Bᵀ (Bᵀ = Wᵀ diag(w) V, the pose's sensitivity to marker PCA coordinate j):
+    the per-channel pose variance a unit leverage of component j adds (``leverage``)."""
+    M = Hinv @ BT
+    return M**2 / noise
+
+
+def _nll(residuals, var):
+    return float(np.mean(np.log(var) + residuals**2 / var))
+
+
+def _calibrate(residuals, lap, mvar, grid=MAP_WEIGHT_GRID):
+    """α of the grid and its per-channel scale (``variance_scale``) minimising the leave-one-out Gaussian
+    negative log-likelihood of the residuals (l, d) under c (lap + α mvar)."""
+    best = None
+    for alpha in grid:
+        total = lap + alpha * mvar
+        c = variance_scale(residuals, total)
+        nll = _nll(residuals, np.maximum(c * total, 1e-300))
+        if best is None or nll < best[0] - 1e-12:
+            best = (nll, float(alpha), c)
+    return best[1], best[2]
+
+
+def _loo_map_variance(Yn_l, Zbar, features, pca, settings, noises, taus, w, system, prior):
+    """The map's own variance (l, d) of each left-out averaged pose Zbar (l, d) under the maps fitted without it."""
+    l, d = Yn_l.shape
+    Zf = _features(Yn_l, features)
+    pen_scale = pca_penalty_scale(pca)
+    pens = np.stack([taus[b] * pen_scale for _, b in settings])  # (K, p)
+    G, _, B = system
+    out = np.zeros((l, d))
+    for i in range(l):
+        h = leverage(np.delete(Zf, i, axis=0), _features(Zbar[i:i + 1], features), pens)[0]  # (K, p)
+        for k, (a, b) in enumerate(settings):
+            H = G[i, b] / noises[a] + prior.precision
+            out[i] += w[k] * (map_variance_terms(np.linalg.inv(0.5 * (H + H.T)), B[i, b].T, noises[a]) @ h[k])
+    return out
+
 
 def fit_map(X_l, Yn_l, pca: MarkerPCA, prior: PosePrior, lo, hi, *, features=None, channel_weights=None,
             noise: float | None = None, tau: float | None = None, noise_grid=DEFAULT_NOISE_GRID,
@@ -267,9 +333,14 @@ def fit_map(X_l, Yn_l, pca: MarkerPCA, prior: PosePrior, lo, hi, *, features=Non
     if progress is not None and noise is not None:
         progress(1, 1)
     maps = [fit_linear_map(X_l, Yn_l, pca, noise=noises[a], tau=taus[b], features=features) for a, b in settings]
-    scale = np.ones(d)
+    scale, alpha = np.ones(d), 0.0
+    pens = np.stack([taus[b] * pca_penalty_scale(pca) for _, b in settings])
     if Zsel is not None:
-        scale = variance_scale(np.einsum("k,kid->id", w, Zsel) - Yn_l, np.einsum("k,kid->id", w, Vsel))
+        Zbar = np.einsum("k,kid->id", w, Zsel)
+        mvar = _loo_map_variance(Yn_l, Zbar, features, pca, settings, noises, taus, w, system, prior)
+        alpha, scale = _calibrate(Zbar - Yn_l, np.einsum("k,kid->id", w, Vsel), mvar)
     log.debug("generative fit: l=%d, %d PCs, %d map(s), best noise=%.3g, tau=%.3g", l, pca.variances.size,
               len(maps), maps[0].noise, maps[0].tau)
-    return MapEnsemble(maps=maps, weights=np.asarray(w, dtype=np.float64), scale=scale), scores
+    return MapEnsemble(maps=maps, weights=np.asarray(w, dtype=np.float64), scale=scale,
+                       design=_features(Yn_l, features), penalties=pens, map_weight=alpha,
+                       features=None if features is None else np.asarray(features, dtype=np.float64)), scores

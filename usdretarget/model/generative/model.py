@@ -162,8 +162,13 @@ class GenerativeRetargeter:
             "ens_W": np.stack([m.W for m in lm.maps]), "ens_b": np.stack([m.b for m in lm.maps]),
             "ens_noise": np.array([m.noise for m in lm.maps]), "ens_tau": np.array([m.tau for m in lm.maps]),
             "ens_weight": np.asarray(lm.weights, dtype=np.float64), "calib_scale": np.asarray(lm.scale),
+            "calib_map_weight": float(lm.map_weight),
             "n_features_in": self.n_features_in_, "n_targets": self.n_targets_,
         })
+        if lm.design is not None:  # the map's own variance (added keys; older dicts load without it)
+            d.update({"calib_design": lm.design, "calib_penalties": lm.penalties})
+            if lm.features is not None:
+                d["calib_features"] = lm.features
         return d
 
     @classmethod
@@ -197,6 +202,12 @@ class GenerativeRetargeter:
                     for W, b, nz, t in zip(d["ens_W"], d["ens_b"], d["ens_noise"], d["ens_tau"])]
             m.map_ = MapEnsemble(maps=maps, weights=np.asarray(d["ens_weight"], dtype=np.float64),
                                  scale=np.asarray(d["calib_scale"], dtype=np.float64))
+            if "calib_design" in d:
+                m.map_.design = np.asarray(d["calib_design"], dtype=np.float64)
+                m.map_.penalties = np.asarray(d["calib_penalties"], dtype=np.float64)
+                m.map_.map_weight = float(d.get("calib_map_weight", 0.0))
+                if "calib_features" in d:
+                    m.map_.features = np.asarray(d["calib_features"], dtype=np.float64)
         else:  # written before model averaging: one map, uncalibrated variance
             m.map_ = as_ensemble(LinearMap(W=np.asarray(d["map_W"]), b=np.asarray(d["map_b"]),
                                            noise=float(d["map_noise"]), tau=float(d["map_tau"])))

@@ -16,8 +16,9 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 
 from ..validation import check_matrix
+from .fit import leverage, map_variance_terms
 
-__all__ = ["map_target", "posterior_covariance", "reconstruct_markers"]
+__all__ = ["map_target", "posterior_covariance", "map_variance", "reconstruct_markers"]
 
 
 def reconstruct_markers(gen, Z: np.ndarray) -> np.ndarray:
@@ -54,6 +55,35 @@ def posterior_covariance(gen, weights: np.ndarray | None = None, *, calibrated: 
     return covs[np.asarray(inverse).reshape(-1)]
 
 
+def _unique_rows(weights):
+    patterns, inverse = np.unique(weights, axis=0, return_inverse=True)
+    return patterns, np.asarray(inverse).reshape(-1)
+
+
+def map_variance(gen, Z: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """The pose variance (T, d) from the uncertainty of the averaged maps themselves (their ridge posteriors given
+    the labels), uncalibrated, standardised units: per map k, Σ_j (H_k⁻¹ W_kᵀ diag(w) V)_ij² h_kj(z) / σ_k², h the
+    ridge leverage of the frame's pose z in the marker PCA component j (``fit.leverage``): it grows for poses unlike
+    the labelled ones.  Zero for an ensemble without a design (written before it, or fitted with < 3 labels)."""
+    ens, P = gen.map_, gen.prior_.precision
+    T, d = Z.shape
+    if ens.design is None or ens.penalties is None:
+        return np.zeros((T, d))
+    Zf = Z if ens.features is None else Z @ ens.features.T
+    h = leverage(ens.design, Zf, ens.penalties)  # (T, K, p)
+    V = gen.pca_.components  # (dx, p)
+    w_all = np.ones((1, gen.n_features_in_)) if weights is None else weights
+    patterns, inverse = _unique_rows(w_all)
+    out = np.zeros((T, d))
+    for pi, w in enumerate(patterns):
+        rows = np.arange(T) if weights is None else np.flatnonzero(inverse == pi)
+        for k, (lm, wk) in enumerate(zip(ens.maps, ens.weights)):
+            H = (lm.W.T * w) @ lm.W / lm.noise + P
+            Hinv = cho_solve(cho_factor(0.5 * (H + H.T)), np.eye(d))
+            out[rows] += wk * (h[rows, k] @ map_variance_terms(Hinv, (lm.W.T * w) @ V, lm.noise).T)
+    return out
+
+
 def map_target(gen, Z, weights=None, *, return_var: bool = False, return_std: bool = False):
     """Parameters at standardised poses Z (T, d) of the fitted model ``gen``: Y (T, dy) parameter units (constant
     channels as their value).  weights (T, dx): the marker precisions Z was solved from (None: every marker).
@@ -72,6 +102,9 @@ def map_target(gen, Z, weights=None, *, return_var: bool = False, return_std: bo
                 raise ValueError(f"observed must have shape {(T, gen.n_features_in_)}, got {w.shape}")
             cov = posterior_covariance(gen, w)
         diag = np.diagonal(cov, axis1=1, axis2=2)
+        ens = gen.map_
+        if ens.map_weight > 0.0:  # the map's own uncertainty, calibrated with the same per-channel scale
+            diag = diag + ens.map_weight * ens.scale * map_variance(gen, Z, None if weights is None else w)
         if return_var:
             out.append(diag.mean(axis=1))
         if return_std:
