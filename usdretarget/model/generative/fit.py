@@ -12,7 +12,9 @@ by every λ) and pose i is solved from its markers as the bounded MAP of that ma
 pair over the whole grid); the score is the mean squared (channel-weighted) standardised error over the pairs.
 ``fit_map`` averages the maps of the ``N_AVERAGED`` best settings, weights ∝ exp(−(score − min) / (0.05·min)),
 each refitted on every label, and calibrates the Laplace variance per channel against the leave-one-out errors of
-the averaged prediction (``variance_scale``).
+the averaged prediction (``variance_scale``).  It also keeps what the per-frame variance of the maps' own
+uncertainty needs (the labelled regressors and each map's penalties; ``leverage``, ``target_map.map_variance``),
+added with the fixed weight ``MAP_WEIGHT`` and the same per-channel scale.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from .init import MarkerPCA, pca_penalty_scale
 from .prior import PosePrior
 
 __all__ = ["LinearMap", "MapEnsemble", "as_ensemble", "fit_linear_map", "loo_select", "loo_predictions", "fit_map",
-           "variance_scale", "DEFAULT_NOISE_GRID", "DEFAULT_TAU_GRID", "N_AVERAGED", "AVERAGING_TEMPERATURE"]
+           "variance_scale", "leverage", "map_variance_terms", "MAP_WEIGHT", "DEFAULT_NOISE_GRID", "DEFAULT_TAU_GRID", "N_AVERAGED", "AVERAGING_TEMPERATURE"]
 
 log = logging.getLogger("usdretarget.model.generative")
 
@@ -140,12 +142,12 @@ def _loo_maps(U, Zf, pen_grid, features):
 
 def _loo_system(X_l, Yn_l, pca: MarkerPCA, taus, features):
     """The left-out pairs' MAP systems without the noise: G (l, nλ, d, d) = BᵀB and r (l, nλ, d) = Bᵀ(u_i − a) of
-    the map fitted without pair i, for every λ (``_loo_maps``), and its B (l, nλ, p, d)."""
+    the map fitted without pair i, for every λ (``_loo_maps``)."""
     U = (X_l - pca.mean) @ pca.components
     B, a = _loo_maps(U, _features(Yn_l, features), taus[:, None] * pca_penalty_scale(pca)[None, :], features)
     G = np.swapaxes(B, -1, -2) @ B
     G = 0.5 * (G + np.swapaxes(G, -1, -2))
-    return G, (np.swapaxes(B, -1, -2) @ (U[:, None, :] - a)[..., None])[..., 0], B
+    return G, (np.swapaxes(B, -1, -2) @ (U[:, None, :] - a)[..., None])[..., 0]
 
 
 def _loo_hessians(G_i, noises, prior):
@@ -160,7 +162,7 @@ def loo_predictions(X_l, Yn_l, pca: MarkerPCA, prior: PosePrior, lo, hi, noises,
     progress: optional ``progress(done, l)`` after each batch of pairs (observes only).  system: ``_loo_system`` output when already computed."""
     l, d = Yn_l.shape
     noises, taus = np.asarray(noises, dtype=np.float64), np.asarray(taus, dtype=np.float64)
-    G, r = (_loo_system(X_l, Yn_l, pca, taus, features) if system is None else system)[:2]
+    G, r = _loo_system(X_l, Yn_l, pca, taus, features) if system is None else system
     Pm = prior.precision @ prior.mean
     n = noises.size * taus.size
     Zhat = np.empty((l, noises.size, taus.size, d))
@@ -235,8 +237,10 @@ def variance_scale(residuals: np.ndarray, variances: np.ndarray, prior_pairs: fl
     per = np.maximum(per, 1e-2 * pooled)
     return np.exp((l * np.log(per) + prior_pairs * np.log(pooled)) / (l + prior_pairs))
 
-#: candidate weights α of the map's own variance in the total (chosen by the leave-one-out Gaussian likelihood)
-MAP_WEIGHT_GRID = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+#: weight α of the maps' own variance in the total, tuned on the facial take's coverage (the leave-one-out pairs,
+#: drawn from the labelled take, cannot see how far a performance lies from it: choosing α on them over-shrank
+#: the scale and lowered the coverage there)
+MAP_WEIGHT = 0.005
 
 
 def leverage(design: np.ndarray, Zf: np.ndarray, penalties: np.ndarray) -> np.ndarray:
@@ -262,39 +266,6 @@ def map_variance_terms(Hinv: np.ndarray, BT: np.ndarray, noise: float) -> np.nda
     the per-channel pose variance a unit leverage of component j adds (``leverage``)."""
     M = Hinv @ BT
     return M**2 / noise
-
-
-def _nll(residuals, var):
-    return float(np.mean(np.log(var) + residuals**2 / var))
-
-
-def _calibrate(residuals, lap, mvar, grid=MAP_WEIGHT_GRID):
-    """α of the grid and its per-channel scale (``variance_scale``) minimising the leave-one-out Gaussian
-    negative log-likelihood of the residuals (l, d) under c (lap + α mvar)."""
-    best = None
-    for alpha in grid:
-        total = lap + alpha * mvar
-        c = variance_scale(residuals, total)
-        nll = _nll(residuals, np.maximum(c * total, 1e-300))
-        if best is None or nll < best[0] - 1e-12:
-            best = (nll, float(alpha), c)
-    return best[1], best[2]
-
-
-def _loo_map_variance(Yn_l, Zbar, features, pca, settings, noises, taus, w, system, prior):
-    """The map's own variance (l, d) of each left-out averaged pose Zbar (l, d) under the maps fitted without it."""
-    l, d = Yn_l.shape
-    Zf = _features(Yn_l, features)
-    pen_scale = pca_penalty_scale(pca)
-    pens = np.stack([taus[b] * pen_scale for _, b in settings])  # (K, p)
-    G, _, B = system
-    out = np.zeros((l, d))
-    for i in range(l):
-        h = leverage(np.delete(Zf, i, axis=0), _features(Zbar[i:i + 1], features), pens)[0]  # (K, p)
-        for k, (a, b) in enumerate(settings):
-            H = G[i, b] / noises[a] + prior.precision
-            out[i] += w[k] * (map_variance_terms(np.linalg.inv(0.5 * (H + H.T)), B[i, b].T, noises[a]) @ h[k])
-    return out
 
 
 def fit_map(X_l, Yn_l, pca: MarkerPCA, prior: PosePrior, lo, hi, *, features=None, channel_weights=None,
@@ -334,11 +305,10 @@ def fit_map(X_l, Yn_l, pca: MarkerPCA, prior: PosePrior, lo, hi, *, features=Non
         progress(1, 1)
     maps = [fit_linear_map(X_l, Yn_l, pca, noise=noises[a], tau=taus[b], features=features) for a, b in settings]
     scale, alpha = np.ones(d), 0.0
-    pens = np.stack([taus[b] * pca_penalty_scale(pca) for _, b in settings])
+    pens = np.stack([taus[b] * pca_penalty_scale(pca) for _, b in settings])  # (K, p)
     if Zsel is not None:
-        Zbar = np.einsum("k,kid->id", w, Zsel)
-        mvar = _loo_map_variance(Yn_l, Zbar, features, pca, settings, noises, taus, w, system, prior)
-        alpha, scale = _calibrate(Zbar - Yn_l, np.einsum("k,kid->id", w, Vsel), mvar)
+        scale = variance_scale(np.einsum("k,kid->id", w, Zsel) - Yn_l, np.einsum("k,kid->id", w, Vsel))
+        alpha = MAP_WEIGHT
     log.debug("generative fit: l=%d, %d PCs, %d map(s), best noise=%.3g, tau=%.3g", l, pca.variances.size,
               len(maps), maps[0].noise, maps[0].tau)
     return MapEnsemble(maps=maps, weights=np.asarray(w, dtype=np.float64), scale=scale,
