@@ -213,13 +213,16 @@ def main(argv=None) -> int:
         rows.append((f"training latent_dim='auto' (-> {ra.latent_dim_})", t_auto, None, None, None))
         rows.append((f"map {T} frames, online, dz={ra.latent_dim_}", t_map, 1e3 * t_map / T, None, results["auto"]["rms"]))
 
-    targets = {"training_s": 0.5, "offline_ms_per_frame": 0.5, "online_ms_per_frame": 2.0, "default_fit_s": 0.5}
+    targets = {"training_s": 0.5, "offline_ms_per_frame": 0.5, "online_ms_per_frame": 2.0, "default_fit_s": 0.5,
+               "default_mapping_ms_per_frame": 0.5}
     results["targets"] = targets
     results["meets_targets"] = {
         "training": train_s <= targets["training_s"],
         "offline": results["mapping"]["offline"]["ms_per_frame"] <= targets["offline_ms_per_frame"],
         "online": results["mapping"]["online"]["ms_per_frame"] <= targets["online_ms_per_frame"],
         "default_fit": t_gen_fit <= targets["default_fit_s"],
+        "default_mapping": all(results["generative"]["mapping"][m]["ms_per_frame"]
+                               <= targets["default_mapping_ms_per_frame"] for m in ("online", "independent")),
     }
 
     print(f"{'step':44s} {'seconds':>9s} {'ms/frame':>9s} {'peak MB':>8s} {'RMS':>8s}")

@@ -7,6 +7,7 @@ import pytest
 
 from usdretarget.model.generative import GenerativeRetargeter
 from usdretarget.model.generative import map_source, posterior_covariance
+from usdretarget.model.generative.target_map import map_variance
 from usdretarget.model.retargeter import DEFAULT_CONFIG, PAPER_CONFIG, Retargeter
 from usdretarget.model.sgplvm import SharedGPLVM
 
@@ -197,11 +198,12 @@ def test_generative_semantics(data):
     # observed markers denoised: close to the input where seen
     O = ~np.isnan(X)
     assert np.sqrt(np.mean((Xc[O] - X[O]) ** 2)) < 0.1 * np.std(X[O])
-    # std = sqrt(diag(H^-1)) x scale, H from the frames' own marker precisions
+    # std = sqrt(diag(H^-1) + the maps' own variance) x scale, H from the frames' own marker precisions
     res = map_source(gen, np.where(O, X, 0.0), O, times_s=np.arange(X.shape[0]) / 30.0)
     cov = posterior_covariance(gen, res.weights)
+    var = np.diagonal(cov, axis1=1, axis2=2) + gen.map_.map_weight * gen.map_.scale * map_variance(gen, res.Z, res.weights)
     _, S = r.predict(X, return_std=True)
-    np.testing.assert_allclose(S[:, st.active], np.sqrt(np.diagonal(cov, axis1=1, axis2=2)) * st.scale[st.active])
+    np.testing.assert_allclose(S[:, st.active], np.sqrt(var) * st.scale[st.active])
     assert np.all(S[15, st.active] > S[0, st.active])  # a fully-missing frame is less certain
     # modes vs GenerativeRetargeter's options (same fitted state)
     for mode, opts in (("online", {"hidden": "walk"}), ("independent", {"hidden": "drop"}),
