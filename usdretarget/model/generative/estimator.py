@@ -17,11 +17,12 @@ import numpy as np
 from ..estimator import MappedSource, RetargetEstimator, names_of
 from ..normalize import Normalizer
 from ..validation import check_frames, check_matrix, check_same_rows, drop_rows
+from .blend import blended_frames
 from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID
 from .model import GenerativeRetargeter
 from .posing import complete_pose, complete_pose_with_capture
 from .source_map import map_source
-from .target_map import map_target
+from .target_map import map_target, posterior_covariance
 
 __all__ = ["GenerativeEstimator", "DEFAULT_TEMPORAL_SIGMA", "GENERATIVE_PARAMS"]
 
@@ -41,6 +42,8 @@ GENERATIVE_PARAMS = {
     "noise": "noise",
     "tau": "tau",
     "channel_weighting": "channel_weighting",
+    "blend": "blend",
+    "blend_hidden": "blend_hidden",
     "temporal_sigma": None,
 }
 
@@ -55,6 +58,10 @@ class GenerativeEstimator(RetargetEstimator):
                                and of the ridge penalty λ; the 8 best settings' maps are averaged.
     noise, tau                 fix σ² (scene units²) and λ instead of selecting them (both or neither).
     channel_weighting="range"  "range" or "none" (see ``GenerativeRetargeter``).
+    blend=False                True: stack a kernel ridge regressor from the markers with the generative poses,
+                               per channel by leave-one-out (``generative.blend``).
+    blend_hidden="off"         "off": frames with a hidden marker keep the generative pose; "fill": the regressor
+                               reads hidden markers from the generative reconstruction.
     temporal_sigma=30.0        mode="offline": σ_t, standardised target units per second (inf: no temporal term).
     mode="online"              "online": per-frame MAP, hidden markers as their last seen value with a growing
                                variance (causal); "offline": plus the temporal term; "independent": frames alone,
@@ -74,8 +81,9 @@ class GenerativeEstimator(RetargetEstimator):
 
     def __init__(self, pose_prior_weight=0.5, pose_prior_shrinkage=0.05, range_margin=0.0,
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise=None, tau=None,
-                 channel_weighting="range", temporal_sigma=DEFAULT_TEMPORAL_SIGMA, mode="online",
-                 frame_rate=30.0, config="generative", random_state=None):
+                 channel_weighting="range", blend=False, blend_hidden="off",
+                 temporal_sigma=DEFAULT_TEMPORAL_SIGMA, mode="online", frame_rate=30.0, config="generative",
+                 random_state=None):
         self.pose_prior_weight = pose_prior_weight
         self.pose_prior_shrinkage = pose_prior_shrinkage
         self.range_margin = range_margin
@@ -84,6 +92,8 @@ class GenerativeEstimator(RetargetEstimator):
         self.noise = noise
         self.tau = tau
         self.channel_weighting = channel_weighting
+        self.blend = blend
+        self.blend_hidden = blend_hidden
         self.temporal_sigma = temporal_sigma
         self.mode = mode
         self.frame_rate = frame_rate
@@ -158,6 +168,7 @@ class GenerativeEstimator(RetargetEstimator):
         t = self._check_times(times, X.shape[0], s["frame_rate"])
         r = map_source(self.model_, X, O, times_s=t, mode=s["mode"], temporal_sigma=float(s["temporal_sigma"]),
                        progress=progress)
+        r = self.model_.blend_source(r, X, O)
         return MappedSource(Z=r.Z, X_clean=r.X, weights=r.weights)
 
     def map_target(self, Z, return_var: bool = False, return_std: bool = False, *, observed=None):
@@ -172,7 +183,26 @@ class GenerativeEstimator(RetargetEstimator):
         weights = observed
         if isinstance(Z, MappedSource):
             Z, weights = Z.Z, (Z.weights if observed is None else observed)
-        return map_target(self.model_, Z, weights, return_var=return_var, return_std=return_std)
+        step = getattr(self.model_, "blend_", None)
+        if step is None or not (return_var or return_std):
+            return map_target(self.model_, Z, weights, return_var=return_var, return_std=return_std)
+        # blended frames: the generative variance scaled per channel by the blend's leave-one-out error ratio
+        Y = map_target(self.model_, Z)
+        T = Y.shape[0]
+        if weights is None:
+            cov = np.broadcast_to(posterior_covariance(self.model_), (T,) + step.var_ratio.shape * 2)
+        else:
+            w = np.asarray(weights, dtype=np.float64)
+            if w.shape != (T, self.n_features_in_):
+                raise ValueError(f"observed must have shape {(T, self.n_features_in_)}, got {w.shape}")
+            cov = posterior_covariance(self.model_, w)
+        rows = blended_frames(step, weights)
+        ratio = np.broadcast_to(step.var_ratio, (T, step.var_ratio.size))
+        diag = np.diagonal(cov, axis1=1, axis2=2) * (ratio if rows is None else np.where(rows[:, None], ratio, 1.0))
+        out = [Y] + ([diag.mean(axis=1)] if return_var else [])
+        if return_std:
+            out.append(self.model_.standardizer_.inverse_transform_std(np.sqrt(diag)))
+        return tuple(out)
 
     def complete_pose(self, values, known, *, logvar_weight: float = 1.0, markers=None, marker_weights=None):
         """Posing completion: values (dy,) (read only where known), known (dy,) bool -> y_full (dy,), known values

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..normalize import Normalizer
 from ..validation import check_mask, check_matrix, check_same_rows
+from .blend import blend_from_arrays, blend_poses, blend_to_arrays, blended_frames, fit_blend, generative_loo_poses
 from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID, LinearMap, MapEnsemble, as_ensemble, fit_map
 from .init import CHANNEL_WEIGHTINGS, MarkerPCA, channel_weights, marker_pca
 from .normalize import standardize_targets
@@ -50,15 +51,20 @@ class GenerativeRetargeter:
       hidden           "walk" (default) or "drop": how predict treats hidden markers (see predict)
       channel_weighting "range" (default): the map's prior and the leave-one-out score weight each channel by its
                        unit-free relevance (channel_relevance); "none": every standardised channel alike
+      blend            False (default) or True: stack a kernel ridge regressor with the generative poses per
+                       channel by leave-one-out (``blend.fit_blend``; needs at least 3 labels)
+      blend_hidden     "off" (default): frames with a hidden marker keep the generative pose; "fill": the
+                       regressor reads hidden markers from the generative reconstruction
     Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (MapEnsemble: the averaged maps and the variance calibration), noise_, tau_ (the best
-    setting), loo_scores_,
+    setting), loo_scores_, blend_ (BlendStep or None),
     n_features_in_ (dx), n_targets_ (dy).
     """
 
     def __init__(self, *, prior_shrinkage: float = 0.05, prior_weight: float = 0.5, range_margin: float | None = 0.0,
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise: float | None = None,
                  tau: float | None = None, temporal_sigma: float | None = None, frame_rate: float = 30.0,
-                 channel_weighting: str = "range", hidden: str = "walk"):
+                 channel_weighting: str = "range", hidden: str = "walk", blend: bool = False,
+                 blend_hidden: str = "off"):
         self.prior_shrinkage = prior_shrinkage
         self.prior_weight = prior_weight
         self.range_margin = range_margin
@@ -70,6 +76,8 @@ class GenerativeRetargeter:
         self.frame_rate = frame_rate
         self.channel_weighting = channel_weighting
         self.hidden = hidden
+        self.blend = blend
+        self.blend_hidden = blend_hidden
 
     def fit(self, X_l, Y_l, X_unlabeled=None, Y_unlabeled=None, *, progress=None) -> "GenerativeRetargeter":
         """X_l (l, dx) labelled mocap frames, Y_l (l, dy) their poses; X_unlabeled (m, dx) more mocap frames
@@ -102,7 +110,26 @@ class GenerativeRetargeter:
                                               noise_grid=self.noise_grid, tau_grid=self.tau_grid,
                                               progress=progress)
         self.noise_, self.tau_ = self.map_.noise, self.map_.tau
+        self.blend_ = None
+        if self.blend:
+            if X_l.shape[0] < 3:
+                raise ValueError(f"X_l: blend needs at least 3 labelled pairs, got {X_l.shape[0]}")
+            self.blend_ = fit_blend(X_l, Yn_l, self.pca_, generative_loo_poses(self, X_l, Yn_l), self.lower_,
+                                    self.upper_, channel_weights=cw, hidden=self.blend_hidden)
         return self
+
+    def blend_source(self, res, X, observed):
+        """The blend step on a solved shot: res the ``solve_shot`` result (its X the generative reconstruction),
+        X (T, dx) the shot's markers (scene units, read where observed), observed (T, dx) bool.  Returns a
+        ``GenerativeSourceMap`` with the blended Z (res itself without a blend)."""
+        step = getattr(self, "blend_", None)
+        if step is None:
+            return res
+        observed = np.asarray(observed, dtype=bool)
+        X_full = np.where(observed, X, res.X)
+        rows = blended_frames(step, res.weights)  # a hidden coordinate still trusted fully counts as seen
+        Z = blend_poses(step, res.Z, X_full, self.lower_, self.upper_, rows)
+        return type(res)(Z=Z, X=res.X, weights=res.weights)
 
     def _check_X(self, X, observed):
         if not hasattr(self, "map_"):
@@ -130,8 +157,9 @@ class GenerativeRetargeter:
             raise ValueError(f"times must have shape ({T},), got {t.shape}")
         if obs is not None and self.hidden == "walk" and T > 1 and np.any(np.diff(t) <= 0):
             raise ValueError("times must be strictly increasing")
-        res = solve_shot(self, Xf, np.ones_like(Xf, dtype=bool) if obs is None else obs, t,
-                         walk=self.hidden == "walk", temporal_sigma=self.temporal_sigma)
+        O = np.ones_like(Xf, dtype=bool) if obs is None else obs
+        res = solve_shot(self, Xf, O, t, walk=self.hidden == "walk", temporal_sigma=self.temporal_sigma)
+        res = self.blend_source(res, Xf, O)
         return self.standardizer_.inverse_transform(res.Z)
 
     def reconstruct_markers(self, Y) -> np.ndarray:
@@ -140,7 +168,8 @@ class GenerativeRetargeter:
 
     # ---- persistence (flat arrays, JSON/USD/npz friendly) -------------------------------------------------------
     _HYPER = ("prior_shrinkage", "prior_weight", "range_margin", "noise_grid", "tau_grid", "noise", "tau",
-              "temporal_sigma", "frame_rate", "channel_weighting", "hidden")
+              "temporal_sigma", "frame_rate", "channel_weighting", "hidden", "blend", "blend_hidden")
+    _HYPER_DEFAULTS = {"blend": False, "blend_hidden": "off"}  # added keys: older dicts load without them
 
     def to_arrays(self) -> dict:
         """Fitted state as a flat dict of numpy arrays / scalars / strings (``format_version`` included);
@@ -150,6 +179,7 @@ class GenerativeRetargeter:
         d = {"format_version": 1, "model": "generative"}  # ens_* / calib_scale: added keys (older dicts load)
         for k in self._HYPER:
             v = getattr(self, k)
+            v = int(v) if k == "blend" else v
             d[f"param_{k}"] = "none" if v is None else (np.asarray(v, dtype=np.float64) if k.endswith("grid") else v)
         std, pr, lm = self.standardizer_, self.prior_, self.map_
         d.update({
@@ -164,6 +194,8 @@ class GenerativeRetargeter:
             "ens_weight": np.asarray(lm.weights, dtype=np.float64), "calib_scale": np.asarray(lm.scale),
             "n_features_in": self.n_features_in_, "n_targets": self.n_targets_,
         })
+        if getattr(self, "blend_", None) is not None:
+            d.update({f"blend_{k}": v for k, v in blend_to_arrays(self.blend_).items()})
         return d
 
     @classmethod
@@ -173,14 +205,18 @@ class GenerativeRetargeter:
             raise ValueError("from_arrays: not a generative model (format_version 1) dictionary")
 
         def param(k):
+            if f"param_{k}" not in d:
+                return cls._HYPER_DEFAULTS[k]
             v = d[f"param_{k}"]
             if isinstance(v, str) and v == "none" or (isinstance(v, np.ndarray) and v.dtype.kind == "U"
                                                       and str(v) == "none"):
                 return None
             if k.endswith("grid"):
                 return tuple(np.asarray(v, dtype=np.float64))
-            if k in ("channel_weighting", "hidden"):
+            if k in ("channel_weighting", "hidden", "blend_hidden"):
                 return str(v)
+            if k == "blend":
+                return bool(v)
             return float(v)
 
         m = cls(**{k: param(k) for k in cls._HYPER})
@@ -202,6 +238,8 @@ class GenerativeRetargeter:
                                            noise=float(d["map_noise"]), tau=float(d["map_tau"])))
         m.noise_, m.tau_, m.loo_scores_ = m.map_.noise, m.map_.tau, None
         m.n_features_in_, m.n_targets_ = int(d["n_features_in"]), int(d["n_targets"])
+        m.blend_ = blend_from_arrays({k[6:]: v for k, v in d.items() if k.startswith("blend_")}) \
+            if "blend_alpha" in d else None
         return m
 
 
@@ -216,4 +254,5 @@ def assemble_generative(*, standardizer, prior, lower, upper, pca, marker_var, r
     ens = as_ensemble(linear_map)
     gen.map_, gen.noise_, gen.tau_, gen.loo_scores_ = ens, ens.noise, ens.tau, loo_scores
     gen.n_features_in_, gen.n_targets_ = int(ens.maps[0].W.shape[0]), int(standardizer.mean.shape[0])
+    gen.blend_ = None
     return gen
