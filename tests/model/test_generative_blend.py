@@ -28,16 +28,28 @@ def _nonlinear(seed=0, n=240, d=5, dx=30):
 def test_kernel_ridge_loo_equals_refit_without_each_pair():
     X, Y = _nonlinear(1, n=30)
     pca = marker_pca(X)
-    reg, loo, scores = fit_kernel_ridge(X, Y, pca)
+    reg, loo, scores, conf = fit_kernel_ridge(X, Y, pca)
     assert scores.shape == (4, 11) and np.all(np.isfinite(scores))
     U = reg.coords(X)
     for i in (0, 7, 29):
         keep = np.delete(np.arange(30), i)
         K = _kernel(U[keep], U[keep], reg.length)
         A = np.linalg.solve(K + reg.penalty * np.eye(29), Y[keep])
-        np.testing.assert_allclose(_kernel(U[i:i + 1], U[keep], reg.length) @ A, loo[i:i + 1], atol=1e-8)
+        k = _kernel(U[i:i + 1], U[keep], reg.length)
+        np.testing.assert_allclose(k @ A, loo[i:i + 1], atol=1e-8)
+        # the left-out confidence: 1 − the GP posterior variance at pair i given the others
+        s2 = 2.0 - (k @ np.linalg.solve(K + reg.penalty * np.eye(29), k.T))[0, 0]
+        assert np.isclose(conf[i], np.clip(1.0 - s2, 0.0, 1.0), atol=1e-8)
     # the chosen setting is the grid's best score
     assert np.isclose(scores.min(), np.mean((loo - Y) ** 2))
+
+
+def test_confidence_is_one_at_labels_and_zero_far_away():
+    X, Y = _nonlinear(7, n=40)
+    reg = fit_kernel_ridge(X, Y, marker_pca(X), penalties=(1e-6,))[0]
+    assert np.all(reg.confidence(X) > 0.99)
+    far = X + 50.0 * np.sqrt(np.mean(marker_pca(X).variances))
+    assert np.all(reg.confidence(far) < 1e-6)
 
 
 def test_stacking_weights_closed_form_and_shrinkage():
@@ -80,7 +92,7 @@ def test_blend_is_off_by_default_and_helps_on_a_nonlinear_rig():
     assert gen.blend_ is None
     bl = GenerativeRetargeter(blend=True).fit(X[:20], Y[:20], X, Y[20:])
     step = bl.blend_
-    assert step.alpha.shape == (5,) and np.all((step.alpha >= 0) & (step.alpha <= 20 / 30 + 1e-12))
+    assert step.alpha.shape == (5,) and np.all((step.alpha >= 0) & (step.alpha <= 20 / 40 + 1e-12))
     np.testing.assert_allclose(bl.standardizer_.mean, gen.standardizer_.mean)
     P, P0 = bl.predict(X[100:]), gen.predict(X[100:])
     rms, rms0 = np.sqrt(np.mean((P - Y[100:]) ** 2)), np.sqrt(np.mean((P0 - Y[100:]) ** 2))

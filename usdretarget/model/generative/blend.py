@@ -38,7 +38,7 @@ LENGTH_SCALES = (0.5, 1.0, 2.0, 4.0)
 #: penalty candidates λ of the kernel ridge (kernel values are in [0, 2])
 PENALTIES = tuple(np.logspace(-4.0, 1.0, 11))
 #: the stacking weights shrink towards 0 by l / (l + STACK_PRIOR_PAIRS)
-STACK_PRIOR_PAIRS = 10.0
+STACK_PRIOR_PAIRS = 20.0
 BLEND_HIDDEN = ("off", "fill")
 
 
@@ -54,6 +54,13 @@ class KernelRidge:
     scale: float
     length: float
     penalty: float
+    Kinv: np.ndarray | None = None
+
+    def confidence(self, X: np.ndarray) -> np.ndarray:
+        """f(x) (T,) in [0, 1]: 1 − the GP posterior variance of the regressor at the frames X (kernel above,
+        noise variance λ), clipped: 1 at a labelled frame, about 0 far from every labelled frame."""
+        k = _kernel(self.coords(X), self.U, self.length)
+        return np.clip(1.0 - (2.0 - np.einsum("tl,tl->t", k @ self.Kinv, k)), 0.0, 1.0)
 
     def coords(self, X: np.ndarray) -> np.ndarray:
         return ((np.asarray(X, dtype=np.float64) - self.mean) @ self.components) / self.scale
@@ -114,20 +121,23 @@ def fit_kernel_ridge(X_l: np.ndarray, Yn_l: np.ndarray, pca: MarkerPCA, *, chann
             loo = Yn_l - (Yn_l - fitted) / np.maximum(1.0 - h, 1e-12)[:, None]
             scores[a, b] = _weighted_mse(loo - Yn_l, channel_weights, None)
             if scores[a, b] < best[0]:
-                best = (scores[a, b], a, b, loo)
-    _, a, b, loo = best
+                best = (scores[a, b], a, b, loo, np.clip(1.0 - lam * h / np.maximum(1.0 - h, 1e-12), 0.0, 1.0))
+    _, a, b, loo, conf = best
     e, Q = np.linalg.eigh(np.exp(-D2 / (2.0 * lengths[a] ** 2)) + 1.0)
-    A = Q @ ((Q.T @ Yn_l) / (np.maximum(e, 0.0) + lams[b])[:, None])
+    inv = 1.0 / (np.maximum(e, 0.0) + lams[b])
+    A = Q @ ((Q.T @ Yn_l) * inv[:, None])
     reg = KernelRidge(U=U, A=A, mean=pca.mean, components=pca.components, scale=scale, length=float(lengths[a]),
-                      penalty=float(lams[b]))
-    return reg, loo, scores
+                      penalty=float(lams[b]), Kinv=(Q * inv) @ Q.T)
+    return reg, loo, scores, conf
 
 
-def stacking_weights(Yn_l, Z_gen, Z_reg, prior_pairs: float = STACK_PRIOR_PAIRS) -> np.ndarray:
+def stacking_weights(Yn_l, Z_gen, Z_reg, prior_pairs: float = STACK_PRIOR_PAIRS, conf=None) -> np.ndarray:
     """Per-channel α (d,) in [0, 1] minimising Σ_i (y − (1 − α) g − α r)² over the left-out poses (l, d) of the
     generative model (Z_gen) and the regressor (Z_reg), shrunk towards 0 by l / (l + prior_pairs)."""
     l = Yn_l.shape[0]
     dg, dr = Yn_l - Z_gen, Z_reg - Z_gen
+    if conf is not None:
+        dr = dr * conf[:, None]
     alpha = np.clip((dg * dr).sum(0) / np.maximum((dr**2).sum(0), 1e-300), 0.0, 1.0)
     return alpha * (l / (l + prior_pairs))
 
@@ -147,7 +157,8 @@ def blend_poses(step: BlendStep, Z_gen, X_full, lo, hi, alpha_rows=None) -> np.n
     """clip((1 − α) Z_gen + α ẑ_reg(X_full)) to [lo, hi]: Z_gen (T, d) generative poses, X_full (T, dx) complete
     markers (scene units), alpha_rows (T,) bool or None: frames blended (others keep Z_gen)."""
     Z_gen = np.asarray(Z_gen, dtype=np.float64)
-    Z = np.clip((1.0 - step.alpha) * Z_gen + step.alpha * step.regressor.predict(X_full), lo, hi)
+    f = step.regressor.confidence(X_full)[:, None]
+    Z = np.clip(Z_gen + step.alpha * f * (step.regressor.predict(X_full) - Z_gen), lo, hi)
     return Z if alpha_rows is None else np.where(np.asarray(alpha_rows, dtype=bool)[:, None], Z, Z_gen)
 
 
@@ -169,11 +180,11 @@ def fit_blend(X_l, Yn_l, pca: MarkerPCA, Z_gen_loo, lo, hi, *, channel_weights=N
     prior_pairs = STACK_PRIOR_PAIRS if prior_pairs is None else float(prior_pairs)
     if hidden not in BLEND_HIDDEN:
         raise ValueError(f"blend_hidden must be one of {BLEND_HIDDEN}, got {hidden!r}")
-    reg, Z_reg, scores = fit_kernel_ridge(X_l, Yn_l, pca, channel_weights=channel_weights,
+    reg, Z_reg, scores, conf = fit_kernel_ridge(X_l, Yn_l, pca, channel_weights=channel_weights,
                                           length_scales=length_scales, penalties=penalties)
     Z_reg = np.clip(Z_reg, lo, hi)
-    alpha = stacking_weights(Yn_l, Z_gen_loo, Z_reg, prior_pairs)
-    Z_blend = np.clip((1.0 - alpha) * Z_gen_loo + alpha * Z_reg, lo, hi)
+    alpha = stacking_weights(Yn_l, Z_gen_loo, Z_reg, prior_pairs, conf)
+    Z_blend = np.clip(Z_gen_loo + alpha * conf[:, None] * (Z_reg - Z_gen_loo), lo, hi)
     return BlendStep(regressor=reg, alpha=alpha, var_ratio=variance_ratio(Yn_l, Z_gen_loo, Z_blend, prior_pairs),
                      hidden=hidden, loo_scores=scores)
 
@@ -197,13 +208,13 @@ def blend_to_arrays(step: BlendStep) -> dict:
     """The fitted blend as flat arrays (keys without prefix); ``blend_from_arrays`` inverts it."""
     r = step.regressor
     return {"U": r.U, "A": r.A, "mean": r.mean, "components": r.components, "scale": float(r.scale),
-            "length": float(r.length), "penalty": float(r.penalty), "alpha": step.alpha,
+            "length": float(r.length), "penalty": float(r.penalty), "Kinv": r.Kinv, "alpha": step.alpha,
             "var_ratio": step.var_ratio, "hidden": step.hidden}
 
 
 def blend_from_arrays(d: dict) -> BlendStep:
     reg = KernelRidge(U=np.asarray(d["U"]), A=np.asarray(d["A"]), mean=np.asarray(d["mean"]),
                       components=np.asarray(d["components"]), scale=float(d["scale"]), length=float(d["length"]),
-                      penalty=float(d["penalty"]))
+                      penalty=float(d["penalty"]), Kinv=np.asarray(d["Kinv"]))
     return BlendStep(regressor=reg, alpha=np.asarray(d["alpha"]), var_ratio=np.asarray(d["var_ratio"]),
                      hidden=str(d["hidden"]))
