@@ -110,8 +110,9 @@ def test_hidden_markers_off_keeps_generative_pose_fill_blends():
     Xh[hid, :3] = np.nan
     kw = dict(X_unlabeled=X, Y_unlabeled=Y[20:])
     gen = GenerativeRetargeter().fit(X[:20], Y[:20], **kw)
-    off = GenerativeRetargeter(blend=True).fit(X[:20], Y[:20], **kw)
-    fill = GenerativeRetargeter(blend=True, blend_hidden="fill").fit(X[:20], Y[:20], **kw)
+    off = GenerativeRetargeter(blend=True, blend_hidden="off").fit(X[:20], Y[:20], **kw)
+    fill = GenerativeRetargeter(blend=True).fit(X[:20], Y[:20], **kw)
+    assert fill.blend_hidden == "fill" and fill.blend_.hidden == "fill"
     P0, Poff, Pfill = gen.predict(Xh), off.predict(Xh), fill.predict(Xh)
     np.testing.assert_allclose(Poff[hid], P0[hid], atol=1e-12)
     assert not np.allclose(Poff[~hid], P0[~hid])
@@ -125,7 +126,8 @@ def test_retargeter_blend_variance_scaled_on_blended_frames_only():
     X, Y = _nonlinear(5)
     kw = dict(X_unlabeled=X, Y_unlabeled=Y[20:])
     r0 = Retargeter().fit(X[:20], Y[:20], **kw)
-    rb = Retargeter(blend=True).fit(X[:20], Y[:20], **kw)
+    rb = Retargeter(blend=True, blend_hidden="off").fit(X[:20], Y[:20], **kw)
+    rf = Retargeter(blend=True).fit(X[:20], Y[:20], **kw)
     Xh = X[100:140].copy()
     hid = np.zeros(40, bool)
     hid[5:15] = True
@@ -136,6 +138,8 @@ def test_retargeter_blend_variance_scaled_on_blended_frames_only():
     np.testing.assert_allclose(sb[hid], s0[hid], rtol=1e-10)  # hidden marker, "off": the generative std
     np.testing.assert_allclose(sb[~hid], s0[~hid] * np.sqrt(ratio), rtol=1e-10)
     assert np.all(ratio > 0) and not np.allclose(ratio, 1.0)
+    _, sf = rf.predict(Xh, return_std=True)  # "fill": every frame blended, every frame scaled
+    np.testing.assert_allclose(sf, s0 * np.sqrt(rf.model_.blend_.var_ratio), rtol=1e-10)
     np.testing.assert_allclose(rb.predict(Xh), Pb)
     ms = rb.map_source(Xh)
     _, var = rb.map_target(ms, return_var=True)
@@ -144,7 +148,7 @@ def test_retargeter_blend_variance_scaled_on_blended_frames_only():
 
 def test_blend_persistence_roundtrip_and_older_dicts(tmp_path):
     X, Y = _nonlinear(6)
-    rb = Retargeter(blend=True, blend_hidden="fill").fit(X[:20], Y[:20], X_unlabeled=X, Y_unlabeled=Y[20:])
+    rb = Retargeter(blend=True).fit(X[:20], Y[:20], X_unlabeled=X, Y_unlabeled=Y[20:])
     Xh = X[100:130].copy()
     Xh[3:9, :6] = np.nan
     P, S = rb.predict(Xh, return_std=True)

@@ -13,8 +13,9 @@ leave-one-out squared error of (1 − α) ẑ_gen + α ẑ_reg over the labelled
 l / (l + ``STACK_PRIOR_PAIRS``) so that few labels cannot overfit it.  The pose of a frame is
 clip((1 − α) ẑ_gen + α ẑ_reg) to the seen range (``blend_poses``).
 
-The regressor needs every marker: a frame with a hidden marker coordinate gets α = 0 (hidden="off") or its hidden
-coordinates filled from the generative reconstruction W ẑ_gen + b first (hidden="fill").  The posterior variance of
+The regressor needs every marker: a frame with a hidden marker coordinate gets its hidden coordinates filled from
+the generative reconstruction W ẑ_gen + b first (hidden="fill", the default: measured better on the occluded
+frames) or α = 0 (hidden="off").  The posterior variance of
 a blended frame is the generative one scaled per channel by the ratio of the blend's leave-one-out mean squared
 error to the generative one's (``variance_ratio``), so the calibration keeps its meaning.
 
@@ -78,7 +79,7 @@ class BlendStep:
     regressor: KernelRidge
     alpha: np.ndarray
     var_ratio: np.ndarray
-    hidden: str = "off"
+    hidden: str = "fill"
     loo_scores: np.ndarray | None = None
 
 
@@ -170,7 +171,7 @@ def blended_frames(step: BlendStep, weights) -> np.ndarray | None:
     return np.asarray(weights, dtype=np.float64).min(axis=1) >= 1.0
 
 
-def fit_blend(X_l, Yn_l, pca: MarkerPCA, Z_gen_loo, lo, hi, *, channel_weights=None, hidden: str = "off",
+def fit_blend(X_l, Yn_l, pca: MarkerPCA, Z_gen_loo, lo, hi, *, channel_weights=None, hidden: str = "fill",
               length_scales=None, penalties=None, prior_pairs: float | None = None) -> BlendStep:
     """The blend step from the labelled pairs X_l (l, dx), Yn_l (l, d), the family's PCA and the generative
     leave-one-out poses Z_gen_loo (l, d) (the averaged maps' bounded MAPs of the left-out pairs); lo / hi (d,) the
@@ -196,11 +197,13 @@ def generative_loo_poses(gen, X_l, Yn_l) -> np.ndarray:
     from .fit import loo_predictions
 
     features = np.diag(gen.relevance_) if gen.channel_weighting == "range" else None
+    maps = gen.map_.maps
+    noises = np.unique([m.noise for m in maps])
+    taus = np.unique([m.tau for m in maps])  # one batched solve over the settings' (σ², λ) grid: shared systems
+    Zhat = loo_predictions(X_l, Yn_l, gen.pca_, gen.prior_, gen.lower_, gen.upper_, noises, taus, features=features)
     Z = 0.0
-    for lm, wk in zip(gen.map_.maps, gen.map_.weights):
-        Zk = loo_predictions(X_l, Yn_l, gen.pca_, gen.prior_, gen.lower_, gen.upper_, np.array([lm.noise]),
-                             np.array([lm.tau]), features=features)
-        Z = Z + wk * Zk[:, 0, 0]
+    for lm, wk in zip(maps, gen.map_.weights):
+        Z = Z + wk * Zhat[:, np.searchsorted(noises, lm.noise), np.searchsorted(taus, lm.tau)]
     return Z
 
 

@@ -53,8 +53,8 @@ class GenerativeRetargeter:
                        unit-free relevance (channel_relevance); "none": every standardised channel alike
       blend            False (default) or True: stack a kernel ridge regressor with the generative poses per
                        channel by leave-one-out (``blend.fit_blend``; needs at least 3 labels)
-      blend_hidden     "off" (default): frames with a hidden marker keep the generative pose; "fill": the
-                       regressor reads hidden markers from the generative reconstruction
+      blend_hidden     "fill" (default): the regressor reads hidden markers from the generative reconstruction;
+                       "off": frames with a hidden marker keep the generative pose
     Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (MapEnsemble: the averaged maps and the variance calibration), noise_, tau_ (the best
     setting), loo_scores_, blend_ (BlendStep or None),
     n_features_in_ (dx), n_targets_ (dy).
@@ -64,7 +64,7 @@ class GenerativeRetargeter:
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise: float | None = None,
                  tau: float | None = None, temporal_sigma: float | None = None, frame_rate: float = 30.0,
                  channel_weighting: str = "range", hidden: str = "walk", blend: bool = False,
-                 blend_hidden: str = "off"):
+                 blend_hidden: str = "fill"):
         self.prior_shrinkage = prior_shrinkage
         self.prior_weight = prior_weight
         self.range_margin = range_margin
@@ -169,7 +169,7 @@ class GenerativeRetargeter:
     # ---- persistence (flat arrays, JSON/USD/npz friendly) -------------------------------------------------------
     _HYPER = ("prior_shrinkage", "prior_weight", "range_margin", "noise_grid", "tau_grid", "noise", "tau",
               "temporal_sigma", "frame_rate", "channel_weighting", "hidden", "blend", "blend_hidden")
-    _HYPER_DEFAULTS = {"blend": False, "blend_hidden": "off"}  # added keys: older dicts load without them
+    _HYPER_DEFAULTS = {"blend": False, "blend_hidden": "fill"}  # added keys: older dicts load without them
 
     def to_arrays(self) -> dict:
         """Fitted state as a flat dict of numpy arrays / scalars / strings (``format_version`` included);
