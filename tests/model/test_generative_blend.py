@@ -136,10 +136,16 @@ def test_retargeter_blend_variance_scaled_on_blended_frames_only():
     Pb, sb = rb.predict(Xh, return_std=True)
     ratio = rb.model_.blend_.var_ratio
     np.testing.assert_allclose(sb[hid], s0[hid], rtol=1e-10)  # hidden marker, "off": the generative std
-    np.testing.assert_allclose(sb[~hid], s0[~hid] * np.sqrt(ratio), rtol=1e-10)
+    # blended frames: the generative model's calibrated variance at the blended pose, scaled by the ratio
+    from usdretarget.model.generative.target_map import map_target
+    mb = rb.map_source(Xh)
+    _, s_at = map_target(rb.model_, mb.Z, mb.weights, return_std=True)
+    np.testing.assert_allclose(sb[~hid], s_at[~hid] * np.sqrt(ratio), rtol=1e-10)
     assert np.all(ratio > 0) and not np.allclose(ratio, 1.0)
     _, sf = rf.predict(Xh, return_std=True)  # "fill": every frame blended, every frame scaled
-    np.testing.assert_allclose(sf, s0 * np.sqrt(rf.model_.blend_.var_ratio), rtol=1e-10)
+    mf = rf.map_source(Xh)
+    _, sf_at = map_target(rf.model_, mf.Z, mf.weights, return_std=True)
+    np.testing.assert_allclose(sf, sf_at * np.sqrt(rf.model_.blend_.var_ratio), rtol=1e-10)
     np.testing.assert_allclose(rb.predict(Xh), Pb)
     ms = rb.map_source(Xh)
     _, var = rb.map_target(ms, return_var=True)

@@ -22,7 +22,7 @@ from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID
 from .model import GenerativeRetargeter
 from .posing import complete_pose, complete_pose_with_capture
 from .source_map import map_source
-from .target_map import map_target, posterior_covariance
+from .target_map import map_target, pose_variance
 
 __all__ = ["GenerativeEstimator", "DEFAULT_TEMPORAL_SIGMA", "GENERATIVE_PARAMS"]
 
@@ -189,16 +189,10 @@ class GenerativeEstimator(RetargetEstimator):
         # blended frames: the generative variance scaled per channel by the blend's leave-one-out error ratio
         Y = map_target(self.model_, Z)
         T = Y.shape[0]
-        if weights is None:
-            cov = np.broadcast_to(posterior_covariance(self.model_), (T,) + step.var_ratio.shape * 2)
-        else:
-            w = np.asarray(weights, dtype=np.float64)
-            if w.shape != (T, self.n_features_in_):
-                raise ValueError(f"observed must have shape {(T, self.n_features_in_)}, got {w.shape}")
-            cov = posterior_covariance(self.model_, w)
+        var = pose_variance(self.model_, np.asarray(Z, dtype=np.float64), weights)
         rows = blended_frames(step, weights)
         ratio = np.broadcast_to(step.var_ratio, (T, step.var_ratio.size))
-        diag = np.diagonal(cov, axis1=1, axis2=2) * (ratio if rows is None else np.where(rows[:, None], ratio, 1.0))
+        diag = var * (ratio if rows is None else np.where(rows[:, None], ratio, 1.0))
         out = [Y] + ([diag.mean(axis=1)] if return_var else [])
         if return_std:
             out.append(self.model_.standardizer_.inverse_transform_std(np.sqrt(diag)))

@@ -18,7 +18,7 @@ from scipy.linalg import cho_factor, cho_solve
 from ..validation import check_matrix
 from .fit import leverage, map_variance_terms
 
-__all__ = ["map_target", "posterior_covariance", "map_variance", "reconstruct_markers"]
+__all__ = ["map_target", "pose_variance", "posterior_covariance", "map_variance", "reconstruct_markers"]
 
 
 def reconstruct_markers(gen, Z: np.ndarray) -> np.ndarray:
@@ -84,6 +84,27 @@ def map_variance(gen, Z: np.ndarray, weights: np.ndarray | None = None) -> np.nd
     return out
 
 
+def pose_variance(gen, Z: np.ndarray, weights=None) -> np.ndarray:
+    """The calibrated posterior variance (T, d) of the poses Z (T, d), standardised units: the Laplace variance of
+    the per-frame MAP plus the averaged maps' own uncertainty (``map_variance``), both with the per-channel
+    leave-one-out scale.  weights (T, dx): the marker precisions Z was solved from (None: every marker)."""
+    T = Z.shape[0]
+    d = gen.standardizer_.n_active
+    w = None
+    if weights is None:
+        cov = np.broadcast_to(posterior_covariance(gen), (T, d, d))
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (T, gen.n_features_in_):
+            raise ValueError(f"observed must have shape {(T, gen.n_features_in_)}, got {w.shape}")
+        cov = posterior_covariance(gen, w)
+    diag = np.diagonal(cov, axis1=1, axis2=2)
+    ens = gen.map_
+    if ens.map_weight > 0.0:  # the map's own uncertainty, calibrated with the same per-channel scale
+        diag = diag + ens.map_weight * ens.scale * map_variance(gen, Z, w)
+    return diag
+
+
 def map_target(gen, Z, weights=None, *, return_var: bool = False, return_std: bool = False):
     """Parameters at standardised poses Z (T, d) of the fitted model ``gen``: Y (T, dy) parameter units (constant
     channels as their value).  weights (T, dx): the marker precisions Z was solved from (None: every marker).
@@ -93,18 +114,7 @@ def map_target(gen, Z, weights=None, *, return_var: bool = False, return_std: bo
     Z = check_matrix(Z, "Z", n_cols=st.n_active, min_rows=0)
     out = [st.inverse_transform(Z)]
     if return_var or return_std:
-        T = Z.shape[0]
-        if weights is None:
-            cov = np.broadcast_to(posterior_covariance(gen), (T, st.n_active, st.n_active))
-        else:
-            w = np.asarray(weights, dtype=np.float64)
-            if w.shape != (T, gen.n_features_in_):
-                raise ValueError(f"observed must have shape {(T, gen.n_features_in_)}, got {w.shape}")
-            cov = posterior_covariance(gen, w)
-        diag = np.diagonal(cov, axis1=1, axis2=2)
-        ens = gen.map_
-        if ens.map_weight > 0.0:  # the map's own uncertainty, calibrated with the same per-channel scale
-            diag = diag + ens.map_weight * ens.scale * map_variance(gen, Z, None if weights is None else w)
+        diag = pose_variance(gen, Z, weights)
         if return_var:
             out.append(diag.mean(axis=1))
         if return_std:
