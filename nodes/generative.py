@@ -133,7 +133,7 @@ class FitPosePrior(Node):
 
 class MarkerPCA(Node):
     type_name = "MarkerPCA"
-    version = 1
+    version = 2
     doc = "The 30 principal axes of all mocap frames (labelled + unlabelled): the space the linear map works in."
     inputs = (Port("training", "TrainingData", required=True),)
     outputs = (Port("markerSpace", "MarkerSpace"),)
@@ -153,7 +153,7 @@ class MarkerPCA(Node):
 
 class FitLinearMap(Node):
     type_name = "FitLinearMap"
-    version = 1
+    version = 2
     doc = ("Markers as a linear function of the standardised pose (a ridge per marker principal component): every "
            "(σ², λ) scored by a batched leave-one-out over the labelled pairs (each by the bounded MAP solve), the "
            "8 best settings' maps averaged, the variance calibrated on the left-out errors; outputs the fitted model.")
@@ -207,7 +207,7 @@ class FitLinearMap(Node):
 
 class GenerativeSourceMap(Node):
     type_name = "GenerativeSourceMap"
-    version = 1
+    version = 2
     doc = ("Bounded MAP pose of every frame, averaged over the model's maps ('online': per frame, hidden markers as "
            "their last seen value; 'independent': frames alone; 'offline': whole shot with a temporal term) and the "
            "cleaned markers (the model's markers: observed ones denoised, occlusions filled) written beside the "
@@ -253,7 +253,7 @@ class GenerativeSourceMap(Node):
 
 class GenerativeTargetMap(Node):
     type_name = "GenerativeTargetMap"
-    version = 1
+    version = 2
     doc = ("Character parameters from the standardised poses, with the calibrated posterior variance (mean over "
            "channels, standardised) and the std of each parameter (parameter units).")
     inputs = (model_input(GENERATIVE_MODEL), Port("latents", "GenerativeLatents", required=True))
@@ -274,7 +274,7 @@ class GenerativeTargetMap(Node):
 
 class GenerativeCompletePose(Node):
     type_name = "GenerativeCompletePose"
-    version = 1
+    version = 2
     doc = ("Posing completion: the pose prior conditioned on the parameters the animator fixed, inside the seen "
            "range; at time code ``time``, written to the shot's posing layer when ``character`` is connected.")
     writes_output = True

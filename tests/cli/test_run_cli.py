@@ -84,7 +84,7 @@ def test_graph_listing_and_png(shot, tmp_path, capsys):
     png = tmp_path / "graph.png"
     assert main(["graph", str(shot), "--png", str(png)]) == 0
     text = capsys.readouterr().out
-    assert "/Graph/Train  FitLinearMap v1" in text
+    assert "/Graph/Train  FitLinearMap v2" in text
     assert "model <- /Graph/Train.outputs:model" in text
     assert "markers -> /Actor/Markers" in text
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
