@@ -102,7 +102,7 @@ def test_text_output_names_each_parameter(shot, capsys):
 def test_posing_layer_is_strongest_over_the_run_output(shot, capsys):
     """Composed over the retargeted output, the posed attributes show the pose: the run's output does not
     overwrite it; the output pair itself is not edited."""
-    from usdretarget.usd.layer_stack import add_posing_layer
+    from usdretarget.usd.posing_layer import add_posing_layer
 
     root = shot.parent / "shot_retargeted.usda"
     generated = shot.parent / "shot_retarget.usdc"

@@ -14,7 +14,7 @@ from pxr import Sdf, Usd, Vt
 
 from sample_shot import copy_sample_shot
 from usdretarget.cli import main
-from usdretarget.usd.layer_stack import add_posing_layer
+from usdretarget.usd.posing_layer import add_posing_layer
 
 ANIM = "/Character/Anim"
 

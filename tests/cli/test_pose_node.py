@@ -51,7 +51,7 @@ def test_pose_node_writes_its_time_to_the_posing_layer(tmp_path, capsys):
     assert posing.ListTimeSamplesForPath(jaw) == times and posing.QueryTimeSample(jaw, 30) == 13.0
     assert all(posing.QueryTimeSample(jaw, t) == generated.QueryTimeSample(jaw, t) for t in times if t != 30)
     # ... and with the posing layer composed over it the pose wins
-    from usdretarget.usd.layer_stack import add_posing_layer
+    from usdretarget.usd.posing_layer import add_posing_layer
 
     stage = Usd.Stage.Open(str(shot.parent / "shot_retargeted.usda"))
     add_posing_layer(stage, shot)

@@ -1,4 +1,4 @@
-"""usdretarget.usd.posing_layer and layer_stack.add_posing_layer: the owned posing layer on a small shot."""
+"""usdretarget.usd.posing_layer and its add_posing_layer: the owned posing layer on a small shot."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 from pxr import Sdf, Usd, UsdSkel
 
 from usdretarget.errors import InputError
-from usdretarget.usd.layer_stack import add_posing_layer
+from usdretarget.usd.posing_layer import add_posing_layer
 from usdretarget.usd.posing_layer import PosingLayer, check_pose_time, is_posing_layer, posing_layer_path
 
 ANIM = "/Char/Skel/Anim"

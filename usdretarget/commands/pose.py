@@ -336,9 +336,9 @@ def run(args) -> int:
 
 def composed_poses(shot: Path, posing_path=None, out_dir=None) -> dict[float, tuple[dict[str, float], list[str]]]:
     """{time: ({parameter: value}, given names)} of every posed time, read from the run's output (else the shot)
-    with the posing layer composed strongest (:func:`usdretarget.usd.layer_stack.add_posing_layer`): what the
+    with the posing layer composed strongest (:func:`usdretarget.usd.posing_layer.add_posing_layer`): what the
     composed stage shows."""
-    from usdretarget.usd.layer_stack import add_posing_layer
+    from usdretarget.usd.posing_layer import add_posing_layer
     from usdretarget.usd.output import open_layer, open_stage
     from usdretarget.usd.posing_layer import PosingLayer, posing_layer_path
 

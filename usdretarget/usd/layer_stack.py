@@ -37,7 +37,7 @@ STACK_METADATA = (
 )
 
 
-def _open(path: str, *, what: str, referrer: str | None, asset: str | None) -> Sdf.Layer:
+def open_checked(path: str, *, what: str, referrer: str | None, asset: str | None) -> Sdf.Layer:
     """The layer at ``path`` (registry open), or InputError naming it and who refers to it."""
     via = f" ({what} @{asset}@ of {referrer})" if referrer else ""
     try:
@@ -65,7 +65,7 @@ def check_layers(path: str | os.PathLike, *, what: str = "shot") -> list[Sdf.Lay
         raise InputError(f"{root}: {what} not found")
     if os.path.isdir(root):
         raise InputError(f"{root}: is a folder, expected a {what} file")
-    layer = _open(root, what=what, referrer=None, asset=None)
+    layer = open_checked(root, what=what, referrer=None, asset=None)
     broken = broken_dependencies(root)
     if broken:
         raise InputError("; ".join(
@@ -169,22 +169,3 @@ def prim_path_problem(text: str) -> str | None:
     if not path.IsAbsolutePath() or not path.IsPrimPath() or path == Sdf.Path.absoluteRootPath:
         return "not an absolute prim path (e.g. /Actor/MarkersCleaned)"
     return None
-
-
-def add_posing_layer(stage, shot_path: str | os.PathLike, *, posing: str | os.PathLike | None = None) -> Path | None:
-    """Compose the shot's posing layer (``SHOT_posing.usda``, written by ``usdretarget pose``) into an open
-    ``stage`` as the first (strongest) session sublayer: in front of the labels and override layers, so its poses
-    win over everything a run or the animator's layers author. Returns the path composed, or None when there is
-    no posing layer or the stage's layer stack has it already. An unreadable one raises InputError naming it."""
-    from usdretarget.usd.posing_layer import posing_layer_path
-
-    path = Path(posing) if posing is not None else posing_layer_path(shot_path)
-    if not path.is_file():
-        return None
-    real = os.path.realpath(path)
-    if any(layer.realPath and os.path.realpath(layer.realPath) == real
-           for layer in stage.GetLayerStack(includeSessionLayers=True)):
-        return None
-    _open(real, what="posing layer", referrer=None, asset=None)
-    stage.GetSessionLayer().subLayerPaths.insert(0, real)
-    return path

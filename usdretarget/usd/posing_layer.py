@@ -13,7 +13,7 @@ usdretarget owns.
   the layer holds the time samples of the *base* (the run's output composed over the shot, ``SHOT_retargeted.usda``
   in the output folder, or the shot itself before any run) with the posed times replaced (inserted where the base
   has no sample). USD takes an attribute's samples whole from the strongest layer that has any, so composed
-  strongest (:func:`usdretarget.usd.layer_stack.add_posing_layer`) the animation is the retargeted curve except
+  strongest (:func:`add_posing_layer`) the animation is the retargeted curve except
   at the posed times. Every save rebuilds the curves from the record and the base (:meth:`PosingLayer.save`);
   ``run`` calls :func:`refresh_posing` after committing its output, so the curves follow each new output.
 """
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -29,6 +30,7 @@ import numpy as np
 from pxr import Sdf, Usd, Vt
 
 from usdretarget.errors import InputError
+from usdretarget.usd.layer_stack import open_checked
 
 log = logging.getLogger("usdretarget.usd.posing_layer")
 
@@ -41,6 +43,23 @@ def posing_layer_path(shot_path: str | Path) -> Path:
     """``dir/SHOT.usda`` -> ``dir/SHOT_posing.usda``."""
     shot_path = Path(shot_path)
     return shot_path.with_name(shot_path.name.split(".")[0] + POSING_SUFFIX)
+
+
+def add_posing_layer(stage, shot_path: str | os.PathLike, *, posing: str | os.PathLike | None = None) -> Path | None:
+    """Compose the shot's posing layer (``SHOT_posing.usda``, written by ``usdretarget pose``) into an open
+    ``stage`` as the first (strongest) session sublayer: in front of the labels and override layers, so its poses
+    win over everything a run or the animator's layers author. Returns the path composed, or None when there is
+    no posing layer or the stage's layer stack has it already. An unreadable one raises InputError naming it."""
+    path = Path(posing) if posing is not None else posing_layer_path(shot_path)
+    if not path.is_file():
+        return None
+    real = os.path.realpath(path)
+    if any(layer.realPath and os.path.realpath(layer.realPath) == real
+           for layer in stage.GetLayerStack(includeSessionLayers=True)):
+        return None
+    open_checked(real, what="posing layer", referrer=None, asset=None)
+    stage.GetSessionLayer().subLayerPaths.insert(0, real)
+    return path
 
 
 def is_posing_layer(layer: Sdf.Layer) -> bool:
