@@ -382,4 +382,5 @@ def _print(written, clears, args) -> None:
         print(f"time {t:g}  ({f'with the capture at {t:g}' if capture else 'from the given values alone'})")
         width = max(len(n) for n in pose)
         for n, v in pose.items():
-            print(f"  {n:<{width}} = {v:.6g}{'  *' if n in given else ''}")
+            shown = 0.0 if abs(v) < 1e-12 else v  # a channel on its seen bound of 0 prints as 0, not 3e-17
+            print(f"  {n:<{width}} = {shown:.6g}{'  *' if n in given else ''}")
