@@ -7,7 +7,7 @@ AlignInit -> TrainSGPLVM -> SourceMap -> TargetMap -> WriteAnimation (and Comple
 the training nodes to map a shot with a model trained elsewhere; ReadSourceParameters in place of ReadMarkers
 (and StabilizeHead) makes a SkelAnimation's curves the source space).  The generative family (``Retargeter()``'s
 default) has its own nodes in :mod:`usdretarget_nodes.generative` (StandardizeTargets -> FitPosePrior -> MarkerPCA ->
-FitLinearMap -> GenerativeSourceMap -> GenerativeTargetMap; ``author_generative_graph``).
+FitLinearMap -> FitBlend -> GenerativeSourceMap -> GenerativeTargetMap; ``author_generative_graph``).
 """
 
 from usdretarget_nodes import generative

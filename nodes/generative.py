@@ -1,8 +1,9 @@
 """The generative model family (``Retargeter()``'s default), one node per step.
 
 Training:  StandardizeTargets -> FitPosePrior -> MarkerPCA -> FitLinearMap (batched leave-one-out over (σ², λ), the
-           best settings' maps averaged, the variance calibration; assembles the fitted Retargeter, as
-           ``Retargeter().fit`` on the same TrainingData)
+           best settings' maps averaged, the variance calibration; the fitted model without the blend, as
+           ``Retargeter(blend=False).fit``) -> FitBlend (the kernel ridge regressor stacked per channel with the
+           generative poses; the fitted model, as ``Retargeter().fit`` on the same TrainingData)
 Mapping:   GenerativeSourceMap (bounded MAP per frame / whole shot, cleaned markers) -> GenerativeTargetMap
            (parameters, calibrated variance and std); GenerativeCompletePose (posing completion).
 Each node calls the step functions of ``usdretarget.model.generative`` (or the fitted estimator's public
@@ -156,7 +157,8 @@ class FitLinearMap(Node):
     version = 2
     doc = ("Markers as a linear function of the standardised pose (a ridge per marker principal component): every "
            "(σ², λ) scored by a batched leave-one-out over the labelled pairs (each by the bounded MAP solve), the "
-           "8 best settings' maps averaged, the variance calibrated on the left-out errors; outputs the fitted model.")
+           "8 best settings' maps averaged, the variance calibrated on the left-out errors; outputs the fitted model "
+           "without the blend (FitBlend adds it).")
     inputs = (
         Port("training", "TrainingData", required=True),
         Port("targets", "StandardizedTargets", required=True),
@@ -190,11 +192,13 @@ class FitLinearMap(Node):
         gen = assemble_generative(standardizer=tg.standardizer, prior=pm.prior, lower=pm.lower, upper=pm.upper,
                                   pca=ms.pca, marker_var=ms.marker_var, relevance=rel, linear_map=lmap,
                                   loo_scores=scores, prior_shrinkage=pm.shrinkage, prior_weight=pm.weight,
-                                  range_margin=pm.margin, channel_weighting=str(channelWeighting), **fixed)
+                                  range_margin=pm.margin, channel_weighting=str(channelWeighting), blend=False,
+                                  **fixed)
         r = GenerativeEstimator.from_model(
             gen, source_names=training.source_names, target_names=training.target_names,
             unlabeled_index_x=ms.index_x, unlabeled_index_y=tg.index_y, pose_prior_shrinkage=pm.shrinkage,
-            pose_prior_weight=pm.weight, range_margin=pm.margin, channel_weighting=str(channelWeighting), **fixed)
+            pose_prior_weight=pm.weight, range_margin=pm.margin, channel_weighting=str(channelWeighting), blend=False,
+            **fixed)
         markers = bool(training.source_names) and all(n.rsplit(".", 1)[-1] in ("x", "y", "z")
                                                        for n in training.source_names)
         ctx.report("training", f"{tg.Yn_l.shape[0]} labels + {ms.index_x.size} / {tg.index_y.size} unlabelled, "
@@ -205,11 +209,70 @@ class FitLinearMap(Node):
         return {"model": r}
 
 
+class FitBlend(Node):
+    type_name = "FitBlend"
+    version = 1
+    doc = ("Stack a kernel ridge regressor from the markers with the generative poses, per channel by leave-one-out "
+           "over the labelled pairs (needs at least 3); outputs the fitted model with its blend and writes the model "
+           "layer.  enable=false: the linear map's model unchanged.")
+    inputs = (
+        Port("training", "TrainingData", required=True),
+        Port("targets", "StandardizedTargets", required=True),
+        Port("model", GENERATIVE_MODEL, required=True, doc="the fitted model without the blend (FitLinearMap)"),
+        Port("enable", "bool", bool(_gen_default("blend")), doc="fit the blend (false: pass the model through)"),
+        Port("hidden", "token", _gen_default("blend_hidden"), choices=("fill", "off"),
+             doc="'fill': the regressor reads hidden markers from the generative reconstruction; 'off': frames "
+                 "with a hidden marker keep the generative pose"),
+        Port("modelPath", "asset", "", doc="model layer to write (.usda/.usdc); empty: keep the model in memory",
+             suffixes=USD_SUFFIXES, output_file=True),
+    )
+    outputs = (Port("model", GENERATIVE_MODEL, doc="the fitted generative-family estimator (GenerativeEstimator)"),)
+
+    def lookup(self, ctx, key, **literals):
+        return reuse_model_layer(self, ctx, key, literals.get("modelPath") or "")
+
+    def compute(self, ctx, training, targets, model, enable, hidden, modelPath):
+        import copy
+
+        from usdretarget.model.generative import GenerativeEstimator, channel_weights
+        from usdretarget.model.generative.blend import fit_blend, generative_loo_poses
+
+        model = check_model(model, "generative", self.prim_path)
+        base = model.model_
+        if getattr(base, "blend_", None) is not None:
+            raise InputError(f"{self.prim_path}: the model already has a blend (connect FitLinearMap's model)")
+        gen = copy.copy(base)  # the upstream model is left as it is
+        gen.blend, gen.blend_hidden, gen.blend_ = bool(enable), str(hidden), None
+        if enable:
+            X_l, Yn_l = np.asarray(training.X_l, dtype=np.float64), targets.Yn_l
+            try:
+                if X_l.shape[0] < 3:
+                    raise ValueError(f"the blend needs at least 3 labelled pairs, got {X_l.shape[0]}")
+                cw = channel_weights(targets.Yn_all, base.channel_weighting)[2]
+                gen.blend_ = fit_blend(X_l, Yn_l, base.pca_, generative_loo_poses(base, X_l, Yn_l), base.lower_,
+                                       base.upper_, channel_weights=cw, hidden=str(hidden))
+            except ValueError as exc:
+                raise InputError(f"{self.prim_path}: {exc}") from None
+        params = {**model.get_params(), "blend": bool(enable), "blend_hidden": str(hidden)}
+        r = GenerativeEstimator.from_model(gen, source_names=model.source_names_, target_names=model.target_names_,
+                                           unlabeled_index_x=model.unlabeled_index_x_,
+                                           unlabeled_index_y=model.unlabeled_index_y_, **params)
+        if enable:
+            a = gen.blend_.alpha
+            ctx.report("training", f"blend: regressor weight {a.mean():.2f} mean, {a.max():.2f} max over "
+                       f"{a.size} channels")
+        if modelPath:
+            ctx.save_model(modelPath, r, input_hash=self.key, meters_per_unit=1.0)
+            ctx.report("files", [modelPath])
+        return {"model": r}
+
+
 class GenerativeSourceMap(Node):
     type_name = "GenerativeSourceMap"
-    version = 2
+    version = 3
     doc = ("Bounded MAP pose of every frame, averaged over the model's maps ('online': per frame, hidden markers as "
-           "their last seen value; 'independent': frames alone; 'offline': whole shot with a temporal term) and the "
+           "their last seen value; 'independent': frames alone; 'offline': whole shot with a temporal term), "
+           "blended with the model's regressor when it has one (FitBlend), and the "
            "cleaned markers (the model's markers: observed ones denoised, occlusions filled) written beside the "
            "capture.")
     writes_output = True
@@ -242,6 +305,7 @@ class GenerativeSourceMap(Node):
                     raise ValueError("nothing is observed in the shot")
                 res = map_source(model.model_, X, O, times_s=markers.seconds, mode=str(mode), temporal_sigma=sigma,
                                  progress=bar)
+                res = model.model_.blend_source(res, X, O)  # as GenerativeEstimator.map_source
             except ValueError as exc:
                 raise InputError(f"{self.prim_path}: {exc}") from None
         lat = GenerativeLatents(res.Z, markers.times.copy(), markers.seconds.copy(), res.weights)
@@ -300,8 +364,8 @@ class GenerativeCompletePose(Node):
         return {"pose": ParameterTrack(tuple(model.target_names_ or ()), y[None], [t])}
 
 
-NODE_TYPES = (StandardizeTargets, FitPosePrior, MarkerPCA, FitLinearMap, GenerativeSourceMap, GenerativeTargetMap,
-              GenerativeCompletePose)
+NODE_TYPES = (StandardizeTargets, FitPosePrior, MarkerPCA, FitLinearMap, FitBlend, GenerativeSourceMap,
+              GenerativeTargetMap, GenerativeCompletePose)
 
 
 def author_generative_graph(stage, path: str = "/GenerativeGraph", *, markers: str | None = None,
@@ -309,7 +373,7 @@ def author_generative_graph(stage, path: str = "/GenerativeGraph", *, markers: s
                             mode: str = "online", source_animation: str | None = None, source_parameters=()):
     """Define ``path`` as a RetargetGraph running the generative family (``Retargeter()``'s default) from markers
     (or the curves of ``source_animation``, see ``graphs.author_source``) to the character's animation, one node
-    per step; returns the graph prim."""
+    per step (the model layer ``model_path`` is written by the Blend node); returns the graph prim."""
     from usdretarget.graph.usd_graph import author_graph, author_node
     from usdretarget_nodes.graphs import author_inputs, author_outputs
 
@@ -323,8 +387,11 @@ def author_generative_graph(stage, path: str = "/GenerativeGraph", *, markers: s
     author_node(stage, p + "MarkerPCA", MarkerPCA, connect={"training": "Correspondences.training"})
     author_node(stage, p + "Train", FitLinearMap,
                 connect={"training": "Correspondences.training", "targets": "Standardize.targets",
-                         "poseModel": "PosePrior.poseModel", "markerSpace": "MarkerPCA.markerSpace"},
+                         "poseModel": "PosePrior.poseModel", "markerSpace": "MarkerPCA.markerSpace"})
+    author_node(stage, p + "Blend", FitBlend,
+                connect={"training": "Correspondences.training", "targets": "Standardize.targets",
+                         "model": "Train.model"},
                 values={"modelPath": model_path})
-    author_outputs(stage, p, model="Train.model", src=src, mode=mode, source_map=GenerativeSourceMap,
+    author_outputs(stage, p, model="Blend.model", src=src, mode=mode, source_map=GenerativeSourceMap,
                    target_map=GenerativeTargetMap)
     return graph

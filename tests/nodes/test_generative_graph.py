@@ -41,7 +41,7 @@ def test_generative_nodes_are_builtins():
 
 def test_model_equals_default_retargeter_fit(gen_graph):
     res, r, *_ = gen_graph
-    g = res.value("/GenerativeGraph/Train", "model")
+    g = res.value("/GenerativeGraph/Blend", "model")
     assert g.family_ == r.family_ == "generative"
     a, b = g.model_, r.model_
     assert (a.noise_, a.tau_) == (b.noise_, b.tau_)
@@ -51,6 +51,23 @@ def test_model_equals_default_retargeter_fit(gen_graph):
     np.testing.assert_allclose(a.prior_.precision, b.prior_.precision, rtol=1e-12, atol=1e-10)
     np.testing.assert_array_equal(g.unlabeled_index_x_, r.unlabeled_index_x_)
     np.testing.assert_array_equal(g.unlabeled_index_y_, r.unlabeled_index_y_)
+    assert r.blend and g.blend and a.blend_ is not None and b.blend_ is not None  # the blend is the default
+    assert (a.blend_.hidden, a.blend_.regressor.length, a.blend_.regressor.penalty) == \
+        (b.blend_.hidden, b.blend_.regressor.length, b.blend_.regressor.penalty)
+    for name in ("alpha", "var_ratio"):
+        np.testing.assert_allclose(getattr(a.blend_, name), getattr(b.blend_, name), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(a.blend_.regressor.A, b.blend_.regressor.A, rtol=0, atol=1e-10)
+
+
+def test_linear_map_node_equals_retargeter_without_blend(gen_graph):
+    res, r, *_ = gen_graph
+    lin = res.value("/GenerativeGraph/Train", "model")
+    assert not lin.blend and lin.model_.blend_ is None
+    t = res.value("/GenerativeGraph/Correspondences", "training")
+    r0 = Retargeter(blend=False).fit(t.X_l, t.Y_l, t.X_u, t.Y_u, labeled_index_x=t.labeled_index_x,
+                                     labeled_index_y=t.labeled_index_y)
+    np.testing.assert_allclose(lin.model_.map_.W, r0.model_.map_.W, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(lin.model_.map_.W, r.model_.map_.W, rtol=0, atol=1e-10)  # the blend is added after
 
 
 def test_animation_equals_default_retargeter_predict(gen_graph):
@@ -83,7 +100,7 @@ def test_complete_pose_node_equals_retargeter(gen_graph):
     from usdretarget_nodes.generative import GenerativeCompletePose
 
     res, r, *_ = gen_graph
-    g = res.value("/GenerativeGraph/Train", "model")
+    g = res.value("/GenerativeGraph/Blend", "model")
     names = r.normalizer_y_.names
     values = np.array([0.7, 0.2])
     out = GenerativeCompletePose("/G/C").compute(type("Ctx", (), {"stage": None})(), g, [names[0], names[3]], values)

@@ -58,8 +58,9 @@ class GenerativeEstimator(RetargetEstimator):
                                and of the ridge penalty λ; the 8 best settings' maps are averaged.
     noise, tau                 fix σ² (scene units²) and λ instead of selecting them (both or neither).
     channel_weighting="range"  "range" or "none" (see ``GenerativeRetargeter``).
-    blend=False                True: stack a kernel ridge regressor from the markers with the generative poses,
-                               per channel by leave-one-out (``generative.blend``).
+    blend=True                 stack a kernel ridge regressor from the markers with the generative poses, per
+                               channel by leave-one-out (``generative.blend``; needs at least 3 labels); False:
+                               the generative poses alone.
     blend_hidden="fill"        "fill": the regressor reads hidden markers from the generative reconstruction
                                (measured better on occluded frames); "off": such frames keep the generative pose.
     temporal_sigma=30.0        mode="offline": σ_t, standardised target units per second (inf: no temporal term).
@@ -81,7 +82,7 @@ class GenerativeEstimator(RetargetEstimator):
 
     def __init__(self, pose_prior_weight=0.5, pose_prior_shrinkage=0.05, range_margin=0.0,
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise=None, tau=None,
-                 channel_weighting="range", blend=False, blend_hidden="fill",
+                 channel_weighting="range", blend=True, blend_hidden="fill",
                  temporal_sigma=DEFAULT_TEMPORAL_SIGMA, mode="online", frame_rate=30.0, config="generative",
                  random_state=None):
         self.pose_prior_weight = pose_prior_weight

@@ -51,8 +51,8 @@ class GenerativeRetargeter:
       hidden           "walk" (default) or "drop": how predict treats hidden markers (see predict)
       channel_weighting "range" (default): the map's prior and the leave-one-out score weight each channel by its
                        unit-free relevance (channel_relevance); "none": every standardised channel alike
-      blend            False (default) or True: stack a kernel ridge regressor with the generative poses per
-                       channel by leave-one-out (``blend.fit_blend``; needs at least 3 labels)
+      blend            True (default): stack a kernel ridge regressor with the generative poses per channel by
+                       leave-one-out (``blend.fit_blend``; needs at least 3 labels); False: the generative poses alone
       blend_hidden     "fill" (default): the regressor reads hidden markers from the generative reconstruction;
                        "off": frames with a hidden marker keep the generative pose
     Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (MapEnsemble: the averaged maps and the variance calibration), noise_, tau_ (the best
@@ -63,7 +63,7 @@ class GenerativeRetargeter:
     def __init__(self, *, prior_shrinkage: float = 0.05, prior_weight: float = 0.5, range_margin: float | None = 0.0,
                  noise_grid=DEFAULT_NOISE_GRID, tau_grid=DEFAULT_TAU_GRID, noise: float | None = None,
                  tau: float | None = None, temporal_sigma: float | None = None, frame_rate: float = 30.0,
-                 channel_weighting: str = "range", hidden: str = "walk", blend: bool = False,
+                 channel_weighting: str = "range", hidden: str = "walk", blend: bool = True,
                  blend_hidden: str = "fill"):
         self.prior_shrinkage = prior_shrinkage
         self.prior_weight = prior_weight
