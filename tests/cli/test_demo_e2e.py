@@ -55,7 +55,7 @@ def test_cli_exit_code_and_outputs(ran):
     assert root.customLayerData["usdretarget:graph"] == "/Graph"
     # the shot's own graph is the generative family, Retargeter()'s default
     model = Sdf.Layer.FindOrOpen(str(folder / "shot_model.usdc"))
-    assert model is not None and "FitLinearMap" in model.ExportToString()
+    assert model is not None and "FitBlend" in model.ExportToString()  # the model layer holds the blend
 
 
 def test_user_layers_byte_identical(ran):
@@ -92,7 +92,7 @@ def test_demo_command_runs_the_generative_default_and_matches_the_golden(tmp_pat
     assert (dest / "paper_graph.usda").is_file() and not (dest / "shot_paper_model.usdc").exists()
     root = Sdf.Layer.FindOrOpen(str(dest / "shot_retargeted.usda"))
     assert root.customLayerData["usdretarget:graph"] == "/Graph"
-    assert "FitLinearMap" in Sdf.Layer.FindOrOpen(str(dest / "shot_model.usdc")).ExportToString()
+    assert "FitBlend" in Sdf.Layer.FindOrOpen(str(dest / "shot_model.usdc")).ExportToString()
     _check_golden(dest / "shot_retarget.usdc", GOLDEN)
 
 

@@ -43,7 +43,7 @@ def test_closed_pipe_head_1(shot):
     """The shell pipeline of the issue: no traceback whatever the timing."""
     cmd = f"{sys.executable} -m usdretarget.cli graph {shot} | head -1"
     done = subprocess.run(["bash", "-c", cmd], capture_output=True, timeout=120)
-    assert done.stdout.decode().startswith("/Graph  (11 nodes")
+    assert done.stdout.decode().startswith("/Graph  (12 nodes")
     assert b"Traceback" not in done.stderr
 
 

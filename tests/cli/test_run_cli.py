@@ -25,7 +25,7 @@ def test_validation_error_exit_2_nothing_written(shot, capsys):
 
 def test_type_mismatch_exit_2(shot, capsys):
     graph = shot.parent / "graph.usda"
-    text = graph.read_text().replace("</Graph/Train.outputs:model>", "</Graph/MarkerPCA.outputs:markerSpace>", 1)
+    text = graph.read_text().replace("</Graph/Blend.outputs:model>", "</Graph/MarkerPCA.outputs:markerSpace>", 1)
     graph.write_text(text)
     assert main(["run", str(shot)]) == 2
     err = capsys.readouterr().err
@@ -85,7 +85,8 @@ def test_graph_listing_and_png(shot, tmp_path, capsys):
     assert main(["graph", str(shot), "--png", str(png)]) == 0
     text = capsys.readouterr().out
     assert "/Graph/Train  FitLinearMap v2" in text
-    assert "model <- /Graph/Train.outputs:model" in text
+    assert "/Graph/Blend  FitBlend v1" in text
+    assert "model <- /Graph/Blend.outputs:model" in text
     assert "markers -> /Actor/Markers" in text
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

@@ -205,7 +205,7 @@ def test_bad_model_path_suffix_exit_2_no_model_written(shot, capsys):
     before = snapshot(shot.parent)
     assert main(["run", str(shot), "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert "/Graph/Train.inputs:modelPath" in err and ".usdc" in err
+    assert "/Graph/Blend.inputs:modelPath" in err and ".usdc" in err
     assert "trained shared GPLVM" not in err
     assert snapshot(shot.parent) == before
 
@@ -274,7 +274,7 @@ def test_model_path_escaping_the_output_folder_exit_2(shot, capsys, path):
     before = snapshot(shot.parent)
     assert main(["run", str(shot), "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert "/Graph/Train.inputs:modelPath" in err and "LoadModel" in err
+    assert "/Graph/Blend.inputs:modelPath" in err and "LoadModel" in err
     assert snapshot(shot.parent) == before
     assert not Path("/tmp/usdretarget_abs_model.usdc").exists()
 
@@ -288,7 +288,7 @@ def test_load_model_may_read_a_shared_model_outside(shot, tmp_path):
     text = graph.read_text()
     start = text.index('    def RetargetNode "Standardize"')
     end = text.index('    def RetargetNode "SourceMap"')
-    load = ('    def RetargetNode "Train"\n    {\n        custom asset inputs:modelPath = @../shared_models/face.usdc@\n'
+    load = ('    def RetargetNode "Blend"\n    {\n        custom asset inputs:modelPath = @../shared_models/face.usdc@\n'
             '        uniform token node:type = "LoadModel"\n        uniform int node:version = 1\n'
             '        custom token outputs:model\n    }\n\n')
     graph.write_text(text[:start] + load + text[end:])
@@ -462,16 +462,16 @@ def test_default_graph_reuses_its_model_layer_while_inputs_match(shot, caplog):
 
     first = run_shot(shot)
     model = shot.parent / "shot_model.usdc"
-    assert first.result.status["/Graph/Train"] == "computed"
+    assert first.result.status["/Graph/Train"] == first.result.status["/Graph/Blend"] == "computed"
     times, w1 = weights_samples(shot.parent / "shot_retargeted.usda")
     stamp = model.stat().st_mtime_ns
     second = run_shot(shot)
-    assert second.result.status["/Graph/Train"] == "loaded" and model.stat().st_mtime_ns == stamp
-    assert second.result.status["/Graph/MarkerPCA"] == "skipped"
+    assert second.result.status["/Graph/Blend"] == "loaded" and model.stat().st_mtime_ns == stamp
+    assert second.result.status["/Graph/Train"] == second.result.status["/Graph/MarkerPCA"] == "skipped"
     times2, w2 = weights_samples(shot.parent / "shot_retargeted.usda")
     assert times2 == times and np.array_equal(w1, w2)
     add_input(shot, "Train", 'token inputs:channelWeighting = "none"')
     with caplog.at_level(logging.INFO, logger="usdretarget"):
         third = run_shot(shot)
-    assert third.result.status["/Graph/Train"] == "computed"
+    assert third.result.status["/Graph/Train"] == third.result.status["/Graph/Blend"] == "computed"
     assert "retraining" in caplog.text and "trained on other inputs" in caplog.text

@@ -243,13 +243,13 @@ def test_estimator_input_errors():
 
 def test_temporal_smoothing_objective_and_limits():
     X, Y = _problem(seed=11, noise=0.05)
-    m = GenerativeRetargeter(noise=1e-3, tau=1.0).fit(X[:20], Y[:20], X[100:200], Y[200:300])
+    m = GenerativeRetargeter(noise=1e-3, tau=1.0, blend=False).fit(X[:20], Y[:20], X[100:200], Y[200:300])
     Xt = X[300:340]
     per_frame = m.predict(Xt)
-    loose = GenerativeRetargeter(noise=1e-3, tau=1.0, temporal_sigma=1e6).fit(X[:20], Y[:20], X[100:200], Y[200:300])
+    loose = GenerativeRetargeter(noise=1e-3, tau=1.0, temporal_sigma=1e6, blend=False).fit(X[:20], Y[:20], X[100:200], Y[200:300])
     np.testing.assert_allclose(loose.predict(Xt), per_frame, atol=1e-5)
-    stiff = GenerativeRetargeter(noise=1e-3, tau=1.0, temporal_sigma=0.1).fit(X[:20], Y[:20], X[100:200],
-                                                                            Y[200:300])
+    stiff = GenerativeRetargeter(noise=1e-3, tau=1.0, temporal_sigma=0.1, blend=False).fit(
+        X[:20], Y[:20], X[100:200], Y[200:300])
     sm = stiff.predict(Xt)
     assert np.abs(np.diff(sm, axis=0)).sum() < 0.5 * np.abs(np.diff(per_frame, axis=0)).sum()
     # the smoothed solution is a local optimum of the joint objective: no feasible perturbation lowers it

@@ -73,7 +73,7 @@ def test_stacking_weights_closed_form_and_shrinkage():
 
 def test_generative_loo_poses_are_the_averaged_maps_left_out_solves():
     X, Y = _nonlinear(3)
-    gen = GenerativeRetargeter().fit(X[:15], Y[:15], X, Y[15:])
+    gen = GenerativeRetargeter(blend=False).fit(X[:15], Y[:15], X, Y[15:])
     Yn = gen.standardizer_.transform(Y[:15])
     Z = generative_loo_poses(gen, X[:15], Yn)
     lm = gen.map_.maps[0]
@@ -86,11 +86,12 @@ def test_generative_loo_poses_are_the_averaged_maps_left_out_solves():
     assert np.mean((Z - Yn) ** 2) > np.mean((gen.standardizer_.transform(gen.predict(X[:15])) - Yn) ** 2)
 
 
-def test_blend_is_off_by_default_and_helps_on_a_nonlinear_rig():
+def test_blend_is_on_by_default_and_helps_on_a_nonlinear_rig():
     X, Y = _nonlinear(0)
-    gen = GenerativeRetargeter().fit(X[:20], Y[:20], X, Y[20:])
+    gen = GenerativeRetargeter(blend=False).fit(X[:20], Y[:20], X, Y[20:])
     assert gen.blend_ is None
-    bl = GenerativeRetargeter(blend=True).fit(X[:20], Y[:20], X, Y[20:])
+    assert GenerativeRetargeter().blend is True and Retargeter().blend is True
+    bl = GenerativeRetargeter().fit(X[:20], Y[:20], X, Y[20:])
     step = bl.blend_
     assert step.alpha.shape == (5,) and np.all((step.alpha >= 0) & (step.alpha <= 20 / 40 + 1e-12))
     np.testing.assert_allclose(bl.standardizer_.mean, gen.standardizer_.mean)
@@ -109,7 +110,7 @@ def test_hidden_markers_off_keeps_generative_pose_fill_blends():
     hid[10:25] = hid[40:50] = True  # bursts with a hidden marker
     Xh[hid, :3] = np.nan
     kw = dict(X_unlabeled=X, Y_unlabeled=Y[20:])
-    gen = GenerativeRetargeter().fit(X[:20], Y[:20], **kw)
+    gen = GenerativeRetargeter(blend=False).fit(X[:20], Y[:20], **kw)
     off = GenerativeRetargeter(blend=True, blend_hidden="off").fit(X[:20], Y[:20], **kw)
     fill = GenerativeRetargeter(blend=True).fit(X[:20], Y[:20], **kw)
     assert fill.blend_hidden == "fill" and fill.blend_.hidden == "fill"
@@ -125,7 +126,7 @@ def test_hidden_markers_off_keeps_generative_pose_fill_blends():
 def test_retargeter_blend_variance_scaled_on_blended_frames_only():
     X, Y = _nonlinear(5)
     kw = dict(X_unlabeled=X, Y_unlabeled=Y[20:])
-    r0 = Retargeter().fit(X[:20], Y[:20], **kw)
+    r0 = Retargeter(blend=False).fit(X[:20], Y[:20], **kw)
     rb = Retargeter(blend=True, blend_hidden="off").fit(X[:20], Y[:20], **kw)
     rf = Retargeter(blend=True).fit(X[:20], Y[:20], **kw)
     Xh = X[100:140].copy()
@@ -163,7 +164,7 @@ def test_blend_persistence_roundtrip_and_older_dicts(tmp_path):
     np.testing.assert_array_equal(P2, P)
     np.testing.assert_array_equal(S2, S)
     # a dictionary written before the blend existed loads as an unblended model
-    gen = GenerativeRetargeter().fit(X[:20], Y[:20], X, Y[20:])
+    gen = GenerativeRetargeter(blend=False).fit(X[:20], Y[:20], X, Y[20:])
     d = {k: v for k, v in gen.to_arrays().items() if "blend" not in k}
     old = GenerativeRetargeter.from_arrays(d)
     assert old.blend is False and old.blend_ is None

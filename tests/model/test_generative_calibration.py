@@ -73,5 +73,5 @@ def test_fixed_settings_are_calibrated_by_their_own_leave_one_out():
     X, Y = _capture(seed=3)
     m = GenerativeRetargeter(noise=1e-3, tau=0.1).fit(X[:20], Y[:20], X[100:200], Y[300:400])
     assert len(m.map_.maps) == 1 and m.loo_scores_ is None and not np.allclose(m.map_.scale, 1.0)
-    two = GenerativeRetargeter(noise=1e-3, tau=0.1).fit(X[:2], Y[:2], X[100:200], Y[300:400])
+    two = GenerativeRetargeter(noise=1e-3, tau=0.1, blend=False).fit(X[:2], Y[:2], X[100:200], Y[300:400])
     assert np.all(two.map_.scale == 1.0)  # too few labels to leave one out: uncalibrated

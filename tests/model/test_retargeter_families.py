@@ -188,7 +188,7 @@ def test_generative_complete_pose_is_gaussian_conditional(data):
 def test_generative_semantics(data):
     """Z is the standardised target; X_clean = W Z + b; the std is the Laplace posterior's; modes map onto
     GenerativeRetargeter's options."""
-    r = _fit("generative", data)
+    r = _fit("generative", data, blend=False)  # the generative poses alone (the blend moves Z, not X_clean)
     gen, st = r.model_, r.model_.standardizer_
     X = _shot(data)
     Z, Xc = r.map_source(X)

@@ -129,8 +129,10 @@ def shot_model(shot: Path, *, graph: str | None = None, out_dir=None):
                       for out in [ev.results[path]]), None)
     if character is None:
         raise InputError(f"{shot}: graph {graph_path} reads no character (no CharacterSpec output)")
+    writers = {k.rsplit(".inputs:", 1)[0] for k in output_files}  # e.g. FitBlend: refines a model, writes the layer
     trainers = [p for p in ev.order if any(o.type in MODEL_TYPES for o in g.nodes[p]["cls"].outputs)
-                and not any(set(i.type.split("|")) & set(MODEL_TYPES) for i in g.nodes[p]["cls"].inputs)]
+                and (p in writers or not any(set(i.type.split("|")) & set(MODEL_TYPES)
+                                             for i in g.nodes[p]["cls"].inputs))]
     if not trainers:
         raise InputError(f"{shot}: graph {graph_path} has no node that trains or loads a model")
     path = trainers[-1]

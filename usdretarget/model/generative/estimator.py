@@ -21,8 +21,8 @@ from .blend import blended_frames
 from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID
 from .model import GenerativeRetargeter
 from .posing import complete_pose, complete_pose_with_capture
-from .source_map import map_source
-from .target_map import map_target, pose_variance
+from .source_map import GenerativeSourceMap, map_source
+from .target_map import map_target, pose_variance, reconstruct_markers
 
 __all__ = ["GenerativeEstimator", "DEFAULT_TEMPORAL_SIGMA", "GENERATIVE_PARAMS"]
 
@@ -203,7 +203,8 @@ class GenerativeEstimator(RetargetEstimator):
         """Posing completion: values (dy,) (read only where known), known (dy,) bool -> y_full (dy,), known values
         kept exactly: the Gaussian pose prior conditioned on the known channels inside the seen range
         (logvar_weight is a GPLVM option); with ``markers`` (dx,) scene units (the frame's capture; NaN or
-        marker_weights (dx,) 0 where unused) the frame's bounded MAP with the known channels fixed."""
+        marker_weights (dx,) 0 where unused) the frame's bounded MAP with the known channels fixed, then the model's
+        blend (if any) as for the run's frame (markers with weight < 1 count as hidden)."""
         self._check_fitted()
         values, known, v = self._pose_inputs(values, known)
         st = self.model_.standardizer_
@@ -212,8 +213,18 @@ class GenerativeEstimator(RetargetEstimator):
             w = np.isfinite(x).astype(np.float64) if marker_weights is None else np.asarray(marker_weights, float)
             if x.shape != (self.n_features_in_,) or w.shape != x.shape:
                 raise ValueError(f"markers must have shape ({self.n_features_in_},), got {x.shape}")
-            yn = complete_pose_with_capture(self.model_, st.transform(v[None])[0], known[st.active],
-                                            np.where(w > 0, x, 0.0), w)
+            vn, kn, xo = st.transform(v[None])[0], known[st.active], np.where(w > 0, x, 0.0)
+            yn = complete_pose_with_capture(self.model_, vn, kn, xo, w)
+            step = getattr(self.model_, "blend_", None)
+            if step is not None:  # as the run's frame: the generative pose, then the blend (weights < 1: hidden)
+                x_full = np.where(w >= 1.0, xo, reconstruct_markers(self.model_, yn[None])[0])[None]
+                rows = blended_frames(step, w[None])
+                a = step.alpha * step.regressor.confidence(x_full)[0] * (1.0 if rows is None else float(rows[0]))
+                r = step.regressor.predict(x_full)[0]
+                # the known channels' generative values that the blend turns into the given ones
+                yn = complete_pose_with_capture(self.model_, np.where(kn, (vn - a * r) / (1.0 - a), vn), kn, xo, w)
+                res = GenerativeSourceMap(Z=yn[None], X=reconstruct_markers(self.model_, yn[None]), weights=w[None])
+                yn = self.model_.blend_source(res, xo[None], (w >= 1.0)[None]).Z[0]
         else:
             yn = complete_pose(self.model_, st.transform(v[None])[0], known[st.active])
         y = st.inverse_transform(yn[None])[0]
