@@ -64,7 +64,15 @@ def test_completion_follows_the_given_values(fitted, data):
 @pytest.fixture(scope="module")
 def generative(data):
     X, Y = data
-    return Retargeter().fit(X[:20], Y[:20], X_unlabeled=X[20:80], Y_unlabeled=Y[80:])
+    return Retargeter(blend=False).fit(X[:20], Y[:20], X_unlabeled=X[20:80], Y_unlabeled=Y[80:])  # the solve alone
+
+
+def test_blended_capture_completion_with_nothing_given_is_the_frames_retargeted_pose(data):
+    X, Y = data
+    r = Retargeter().fit(X[:20], Y[:20], X_unlabeled=X[20:80], Y_unlabeled=Y[80:])
+    assert r.model_.blend_ is not None
+    none = r.complete_pose(Y[40], np.zeros(DY, bool), markers=X[40])
+    np.testing.assert_allclose(none, r.predict(X[40][None])[0], atol=1e-8)
 
 
 def test_capture_completion_is_the_frames_map_with_the_given_fixed(generative, data):
