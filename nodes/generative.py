@@ -213,7 +213,7 @@ class FitBlend(Node):
     type_name = "FitBlend"
     version = 1
     doc = ("Stack a kernel ridge regressor from the markers with the generative poses, per channel by leave-one-out "
-           "over the labelled pairs (needs at least 3); outputs the fitted model with its blend and writes the model "
+           "over the labelled pairs (skipped with fewer than 3); outputs the fitted model with its blend and writes the model "
            "layer.  enable=false: the linear map's model unchanged.")
     inputs = (
         Port("training", "TrainingData", required=True),
@@ -235,7 +235,7 @@ class FitBlend(Node):
         import copy
 
         from usdretarget.model.generative import GenerativeEstimator, channel_weights
-        from usdretarget.model.generative.blend import fit_blend, generative_loo_poses
+        from usdretarget.model.generative.blend import BLEND_MIN_LABELS, fit_blend, generative_loo_poses
 
         model = check_model(model, "generative", self.prim_path)
         base = model.model_
@@ -243,11 +243,13 @@ class FitBlend(Node):
             raise InputError(f"{self.prim_path}: the model already has a blend (connect FitLinearMap's model)")
         gen = copy.copy(base)  # the upstream model is left as it is
         gen.blend, gen.blend_hidden, gen.blend_ = bool(enable), str(hidden), None
-        if enable:
-            X_l, Yn_l = np.asarray(training.X_l, dtype=np.float64), targets.Yn_l
+        X_l, Yn_l = np.asarray(training.X_l, dtype=np.float64), targets.Yn_l
+        few = bool(enable) and X_l.shape[0] < BLEND_MIN_LABELS
+        if few:  # as GenerativeRetargeter.fit: the generative poses alone
+            ctx.report("training", f"blend skipped: it needs at least {BLEND_MIN_LABELS} labelled pairs, "
+                                   f"got {X_l.shape[0]}")
+        elif enable:
             try:
-                if X_l.shape[0] < 3:
-                    raise ValueError(f"the blend needs at least 3 labelled pairs, got {X_l.shape[0]}")
                 cw = channel_weights(targets.Yn_all, base.channel_weighting)[2]
                 gen.blend_ = fit_blend(X_l, Yn_l, base.pca_, generative_loo_poses(base, X_l, Yn_l), base.lower_,
                                        base.upper_, channel_weights=cw, hidden=str(hidden))
@@ -257,7 +259,7 @@ class FitBlend(Node):
         r = GenerativeEstimator.from_model(gen, source_names=model.source_names_, target_names=model.target_names_,
                                            unlabeled_index_x=model.unlabeled_index_x_,
                                            unlabeled_index_y=model.unlabeled_index_y_, **params)
-        if enable:
+        if gen.blend_ is not None:
             a = gen.blend_.alpha
             ctx.report("training", f"blend: regressor weight {a.mean():.2f} mean, {a.max():.2f} max over "
                        f"{a.size} channels")

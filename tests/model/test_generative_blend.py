@@ -169,3 +169,12 @@ def test_blend_persistence_roundtrip_and_older_dicts(tmp_path):
     old = GenerativeRetargeter.from_arrays(d)
     assert old.blend is False and old.blend_ is None
     np.testing.assert_array_equal(old.predict(Xh), gen.predict(Xh))
+
+
+def test_blend_is_skipped_with_fewer_than_three_labels():
+    """Two labelled pairs leave nothing to score the stacking on: the default fits the generative poses alone."""
+    X, Y = _nonlinear(5)
+    r = GenerativeRetargeter(noise=1e-4, tau=1.0).fit(X[:2], Y[:2], X_unlabeled=X, Y_unlabeled=Y[20:])
+    assert r.blend and r.blend_ is None
+    ref = GenerativeRetargeter(noise=1e-4, tau=1.0, blend=False).fit(X[:2], Y[:2], X_unlabeled=X, Y_unlabeled=Y[20:])
+    np.testing.assert_allclose(r.predict(X[100:120]), ref.predict(X[100:120]), rtol=0, atol=1e-12)

@@ -31,8 +31,11 @@ def runs(tmp_path_factory, sample_copier):
 class _Ctx:
     stage = None
 
+    def __init__(self):
+        self.reports = []
+
     def report(self, *args):
-        pass
+        self.reports.append(args)
 
 
 def test_blend_changes_the_poses(runs):
@@ -74,7 +77,7 @@ def test_disabled_blend_is_the_retargeter_without_blend(runs):
     np.testing.assert_allclose(out.predict(X, O), r0.predict(X, O), rtol=0, atol=1e-10)
 
 
-def test_blend_needs_three_labels(runs):
+def test_blend_is_skipped_below_three_labels(runs):
     from usdretarget_nodes.generative import FitBlend
 
     _, first, _ = runs
@@ -82,8 +85,11 @@ def test_blend_needs_three_labels(runs):
     tg = first.value("/Graph/Standardize", "targets")
     t2 = dataclasses.replace(t, X_l=t.X_l[:2], Y_l=t.Y_l[:2])
     tg2 = dataclasses.replace(tg, Yn_l=tg.Yn_l[:2])
-    with pytest.raises(InputError, match="/G/B: .*at least 3 labelled pairs, got 2"):
-        FitBlend("/G/B").compute(_Ctx(), t2, tg2, first.value("/Graph/Train", "model"), True, "fill", "")
+    # as GenerativeRetargeter.fit: too few pairs to score the stacking by leave-one-out, so no blend (reported)
+    ctx = _Ctx()
+    out = FitBlend("/G/B").compute(ctx, t2, tg2, first.value("/Graph/Train", "model"), True, "fill", "")["model"]
+    assert out.model_.blend_ is None
+    assert any("blend skipped" in str(m) for m in ctx.reports)
 
 
 def test_blend_refuses_a_model_that_has_one(runs):

@@ -32,7 +32,9 @@ from .init import MarkerPCA
 
 __all__ = ["KernelRidge", "BlendStep", "fit_kernel_ridge", "stacking_weights", "variance_ratio", "fit_blend",
            "blend_poses", "blended_frames", "generative_loo_poses", "blend_to_arrays",
-           "blend_from_arrays", "LENGTH_SCALES", "PENALTIES", "STACK_PRIOR_PAIRS", "BLEND_HIDDEN"]
+           "blend_from_arrays", "BLEND_MIN_LABELS", "LENGTH_SCALES", "PENALTIES", "STACK_PRIOR_PAIRS", "BLEND_HIDDEN"]
+
+BLEND_MIN_LABELS = 3  # the stacking weights are chosen by leave-one-out: fewer pairs leave nothing to score
 
 #: length scale candidates, multiples of the median distance between the labelled frames' normalised coordinates
 LENGTH_SCALES = (0.5, 1.0, 2.0, 4.0)

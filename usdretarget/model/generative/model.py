@@ -20,17 +20,22 @@ Conventions: rows are frames/poses; markers flatten as X[t, 3m + c] in scene uni
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from ..normalize import Normalizer
 from ..validation import check_mask, check_matrix, check_same_rows
-from .blend import blend_from_arrays, blend_poses, blend_to_arrays, blended_frames, fit_blend, generative_loo_poses
+from .blend import (BLEND_MIN_LABELS, blend_from_arrays, blend_poses, blend_to_arrays, blended_frames, fit_blend,
+                    generative_loo_poses)
 from .fit import DEFAULT_NOISE_GRID, DEFAULT_TAU_GRID, LinearMap, MapEnsemble, as_ensemble, fit_map
 from .init import CHANNEL_WEIGHTINGS, MarkerPCA, channel_weights, marker_pca
 from .normalize import standardize_targets
 from .prior import PosePrior, fit_pose_prior, pose_bounds
 from .source_map import solve_shot
 from .target_map import reconstruct_markers
+
+log = logging.getLogger("usdretarget.model.generative")
 
 __all__ = ["GenerativeRetargeter", "assemble_generative"]
 
@@ -52,7 +57,7 @@ class GenerativeRetargeter:
       channel_weighting "range" (default): the map's prior and the leave-one-out score weight each channel by its
                        unit-free relevance (channel_relevance); "none": every standardised channel alike
       blend            True (default): stack a kernel ridge regressor with the generative poses per channel by
-                       leave-one-out (``blend.fit_blend``; needs at least 3 labels); False: the generative poses alone
+                       leave-one-out (``blend.fit_blend``; skipped with fewer than 3 labels); False: the generative poses alone
       blend_hidden     "fill" (default): the regressor reads hidden markers from the generative reconstruction;
                        "off": frames with a hidden marker keep the generative pose
     Fitted attributes: standardizer_, prior_, lower_, upper_, pca_, map_ (MapEnsemble: the averaged maps and the variance calibration), noise_, tau_ (the best
@@ -111,9 +116,10 @@ class GenerativeRetargeter:
                                               progress=progress)
         self.noise_, self.tau_ = self.map_.noise, self.map_.tau
         self.blend_ = None
-        if self.blend:
-            if X_l.shape[0] < 3:
-                raise ValueError(f"X_l: blend needs at least 3 labelled pairs, got {X_l.shape[0]}")
+        if self.blend and X_l.shape[0] < BLEND_MIN_LABELS:
+            log.info("blend skipped: it needs at least %d labelled pairs, got %d (generative poses alone)",
+                     BLEND_MIN_LABELS, X_l.shape[0])
+        elif self.blend:
             self.blend_ = fit_blend(X_l, Yn_l, self.pca_, generative_loo_poses(self, X_l, Yn_l), self.lower_,
                                     self.upper_, channel_weights=cw, hidden=self.blend_hidden)
         return self
