@@ -4,23 +4,13 @@ from __future__ import annotations
 
 import json
 
-import pytest
-
 from usdretarget import realdata
 from usdretarget.cli import main
 
 
-def _have_facedata() -> bool:
-    try:
-        realdata.facedata_root()
-    except Exception:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _have_facedata(), reason="no facedata")
-def test_pose_on_a_real_data_shot(tmp_path, capsys):
-    assert realdata.main([str(tmp_path / "S07"), "--frames", "60", "--labels", "12"]) == 0
+def test_pose_on_a_real_data_shot(facedata, tmp_path, capsys):
+    out = tmp_path / "S07"
+    assert realdata.main([str(out), "--facedata", str(facedata), "--frames", "60", "--labels", "12"]) == 0
     shot = tmp_path / "S07" / "shot.usda"
     capsys.readouterr()
     assert main(["pose", str(shot), "--time", "1010", "--set", "jawOpen=0.6", "--set", "mouthSmileLeft=0.3",
