@@ -201,7 +201,7 @@ class CompletePose(Node):
             return
         from pathlib import Path
 
-        from usdretarget.usd.posing_layer import PosingLayer
+        from usdretarget.usd.posing_layer import PosingLayer, posed_channels
         from usdretarget.usd.rigs import resolve_animation
 
         pose = outputs["pose"]
@@ -209,11 +209,7 @@ class CompletePose(Node):
         if anim is None:
             raise InputError(f"{self.prim_path}: {character.anim_path} is not a SkelAnimation of the shot; the "
                              "posing layer writes onto the character's own SkelAnimation")
-        from pxr import Sdf
-
-        shapes = [str(n) for n in (anim.GetAttribute("blendShapes").Get() or []) if str(n) in character.blend_shapes]
-        extras = {n: (anim.GetAttribute(n).GetTypeName() if anim.GetAttribute(n) else Sdf.ValueTypeNames.Float)
-                  for n in character.extras}
+        shapes, extras = posed_channels(anim, character)
         values = {n: float(v) for n, v in zip(pose.names, pose.values[0])}
         shot = Path(ctx.stage.GetRootLayer().realPath)
         layer = PosingLayer(shot, ctx.stage.GetRootLayer(), out_dir=ctx.out_dir)  # merged with the output on

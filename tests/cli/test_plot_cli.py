@@ -112,7 +112,7 @@ def test_real_data_shot(facedata, tmp_path, capsys, monkeypatch):
     assert main(["-q", "run", str(shot.shot), "--no-progress"]) == 0
     capsys.readouterr()
     assert main(["-q", "plot", str(shot.shot)]) == 0
-    from usdretarget.plot.data import load_retargeted
+    from usdretarget.usd.retargeted_shot import load_retargeted
 
     times = load_retargeted(shot.shot).times
     frame = float(times[-1])  # printed with 6 digits below (e.g. 3059.99 for 3059.9916...): still its frame

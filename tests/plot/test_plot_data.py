@@ -7,7 +7,8 @@ from plot_shot import run_sample_shot
 from pxr import Usd, UsdGeom, UsdSkel, Vt
 
 from usdretarget.errors import InputError
-from usdretarget.plot.data import busiest, capture_at, check_frame, frame_pose, load_retargeted, select_parameters
+from usdretarget.usd.retargeted_shot import (busiest, capture_at, check_frame, frame_pose, load_retargeted,
+                                             select_parameters)
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +92,7 @@ def test_capture_is_the_graphs_markers_at_the_frame(shot):
 
 
 def test_fan_triangulation_of_mixed_faces():
-    from usdretarget.plot.data import _triangles
+    from usdretarget.usd.retargeted_shot import _triangles
 
     stage = Usd.Stage.CreateInMemory()
     mesh = UsdGeom.Mesh.Define(stage, "/M")

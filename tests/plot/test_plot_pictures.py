@@ -9,7 +9,7 @@ import pytest
 from plot_shot import run_sample_shot
 
 from usdretarget.plot.curves import curves_size, frame_axis, save_curves
-from usdretarget.plot.data import busiest, capture_at, frame_pose, load_retargeted
+from usdretarget.usd.retargeted_shot import busiest, capture_at, frame_pose, load_retargeted
 from usdretarget.plot.mesh import FRAME_HEIGHT, FRAME_WIDTH, front_view, save_frame, shaded_triangles
 
 

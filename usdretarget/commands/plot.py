@@ -46,7 +46,8 @@ def default_picture(shot: Path, frame: float | None) -> Path:
 def run(args) -> int:
     from usdretarget.errors import InputError
     from usdretarget.plot import require_matplotlib
-    from usdretarget.plot.data import busiest, capture_at, check_frame, frame_pose, load_retargeted, select_parameters
+    from usdretarget.usd.retargeted_shot import (busiest, capture_at, check_frame, frame_pose, load_retargeted,
+                                                 select_parameters)
 
     require_matplotlib()
     if args.count < 1:

@@ -218,55 +218,9 @@ def complete(model, character, given: dict[str, float], frame=None) -> dict[str,
     return out
 
 
-# ------------------------------------------------------------------------------------------------ keys
-def read_keys(path: Path, anim_path: str, names, blend_shapes) -> dict[float, dict[str, float]]:
-    """{time: {name: value}} of the animator's keys in the layer at ``path`` (read only) on ``anim_path``: time
-    samples of attributes named after parameters, and ``blendShapeWeights`` samples (their elements named by
-    that layer's ``blendShapes`` on the prim, else the character's). InputError when none is found."""
-    from pxr import Sdf
-
-    from usdretarget.usd.output import open_layer
-
-    layer = open_layer(path, what="keys layer")
-    spec = layer.GetPrimAtPath(Sdf.Path(anim_path))
-    if spec is None:
-        raise InputError(f"{path}: no keys on the character's animation {anim_path} (no prim spec there)")
-    keys: dict[float, dict[str, float]] = {}
-    for attr in spec.attributes:
-        if attr.name == "blendShapeWeights":
-            shapes = spec.attributes.get("blendShapes")
-            order = [str(n) for n in shapes.default] if shapes is not None and shapes.default else list(blend_shapes)
-            for t in layer.ListTimeSamplesForPath(attr.path):
-                v = np.asarray(layer.QueryTimeSample(attr.path, t), dtype=np.float64)
-                if v.size != len(order):
-                    raise InputError(f"{path}: {attr.path} has {v.size} values at time {t:g}, blendShapes "
-                                     f"names {len(order)}")
-                for n, w in zip(order, v):
-                    if n not in names:
-                        raise InputError(f"{path}: {attr.path} keys {n!r}, not a parameter of the character")
-                    keys.setdefault(float(t), {})[n] = float(w)
-        elif attr.name in names:
-            for t in layer.ListTimeSamplesForPath(attr.path):
-                v = layer.QueryTimeSample(attr.path, t)
-                try:
-                    value = float(v)
-                except (TypeError, ValueError):
-                    raise InputError(f"{path}: {attr.path} at time {t:g} is not a number") from None
-                keys.setdefault(float(t), {})[attr.name] = value
-    if not keys:
-        raise InputError(f"{path}: no time-sampled keys of the character's parameters on {anim_path}")
-    for t, vals in keys.items():
-        bad = [n for n, v in vals.items() if not math.isfinite(v)]
-        if bad:
-            raise InputError(f"{path}: key of {bad[0]} at time {t:g} is not finite")
-    return dict(sorted(keys.items()))
-
-
 # ------------------------------------------------------------------------------------------------ command
 def run(args) -> int:
-    from pxr import Sdf
-
-    from usdretarget.usd.posing_layer import PosingLayer, check_pose_time
+    from usdretarget.usd.posing_layer import PosingLayer, check_pose_time, posed_channels, read_keys
     from usdretarget.usd.rigs import resolve_animation
 
     shot = Path(args.shot)
@@ -290,14 +244,9 @@ def run(args) -> int:
         raise InputError(f"{shot}: the character's animation {character.anim_path} is not a SkelAnimation of the "
                          "shot; posing writes onto the character's own SkelAnimation")
     anim_path = str(anim_prim.GetPath())
-    shapes = [str(n) for n in (anim_prim.GetAttribute("blendShapes").Get() or [])]
-    shapes = [n for n in shapes if n in character.blend_shapes] if set(shapes) >= set(character.blend_shapes) else None
-    if shapes is None:
+    shapes, extras = posed_channels(anim_prim, character)
+    if set(shapes) != set(character.blend_shapes):
         raise InputError(f"{shot}: {anim_path}.blendShapes does not name every blend shape of the character")
-    extras = {}
-    for n in character.extras:
-        attr = anim_prim.GetAttribute(n)
-        extras[n] = attr.GetTypeName() if attr else Sdf.ValueTypeNames.Float
 
     requests: dict[float, dict[str, float]] = {}
     if args.set:

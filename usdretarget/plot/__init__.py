@@ -1,8 +1,8 @@
 """Pictures of a retargeted shot with matplotlib (the ``plot`` extra: ``pip install "usdretarget[plot]"``).
 
-:mod:`usdretarget.plot.data` reads what to show from the stage; :mod:`usdretarget.plot.curves` draws the
-retargeted curves with their confidence; :mod:`usdretarget.plot.mesh` draws the deformed character beside the
-capture at one frame. Drawing uses matplotlib's Agg backend (no display needed).
+:mod:`usdretarget.usd.retargeted_shot` reads what to show from the stage (the USD layer);
+:mod:`usdretarget.plot.curves` draws the retargeted curves with their confidence; :mod:`usdretarget.plot.mesh`
+draws the deformed character beside the capture at one frame. Drawing uses matplotlib's Agg backend (no display needed).
 """
 
 from __future__ import annotations

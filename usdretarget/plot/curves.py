@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from usdretarget.plot import require_matplotlib
-from usdretarget.plot.data import RetargetedShot
+from usdretarget.usd.retargeted_shot import RetargetedShot
 
 __all__ = ["DPI", "CURVES_WIDTH", "ROW_HEIGHT", "STRIP_HEIGHT", "curves_size", "draw_curves", "save_curves"]
 

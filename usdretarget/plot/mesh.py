@@ -16,7 +16,7 @@ import numpy as np
 
 from usdretarget.plot import require_matplotlib
 from usdretarget.plot.curves import DPI
-from usdretarget.plot.data import Capture, FramePose
+from usdretarget.usd.retargeted_shot import Capture, FramePose
 
 __all__ = ["FRAME_WIDTH", "FRAME_HEIGHT", "front_view", "shaded_triangles", "draw_frame", "save_frame"]
 

@@ -312,3 +312,56 @@ def refresh_posing(shot_path: str | Path, out_dir: str | Path | None = None, *,
     except InputError as exc:
         raise InputError(f"{exc}; the run's output is written, the poses are merged into it at the next run or "
                          "pose (the posing layer is unchanged)") from None
+
+
+def posed_channels(anim: Usd.Prim, character) -> tuple[list[str], dict]:
+    """What a pose writes on the character's SkelAnimation ``anim``: (the blend shapes of ``anim.blendShapes`` that
+    are the character's, in that attribute's order; {extra control: its value type name}, Float where the control
+    is not authored yet).  ``character``: the graph's Character (blend_shapes, extras)."""
+    shapes = [str(n) for n in (anim.GetAttribute("blendShapes").Get() or []) if str(n) in character.blend_shapes]
+    extras = {}
+    for n in character.extras:
+        attr = anim.GetAttribute(n)
+        extras[n] = attr.GetTypeName() if attr else Sdf.ValueTypeNames.Float
+    return shapes, extras
+
+
+def read_keys(path: Path, anim_path: str, names, blend_shapes) -> dict[float, dict[str, float]]:
+    """{time: {name: value}} of the animator's keys in the layer at ``path`` (read only) on ``anim_path``: time
+    samples of attributes named after parameters, and ``blendShapeWeights`` samples (their elements named by
+    that layer's ``blendShapes`` on the prim, else the character's). InputError when none is found."""
+    from usdretarget.usd.output import open_layer
+
+    layer = open_layer(path, what="keys layer")
+    spec = layer.GetPrimAtPath(Sdf.Path(anim_path))
+    if spec is None:
+        raise InputError(f"{path}: no keys on the character's animation {anim_path} (no prim spec there)")
+    keys: dict[float, dict[str, float]] = {}
+    for attr in spec.attributes:
+        if attr.name == "blendShapeWeights":
+            shapes = spec.attributes.get("blendShapes")
+            order = [str(n) for n in shapes.default] if shapes is not None and shapes.default else list(blend_shapes)
+            for t in layer.ListTimeSamplesForPath(attr.path):
+                v = np.asarray(layer.QueryTimeSample(attr.path, t), dtype=np.float64)
+                if v.size != len(order):
+                    raise InputError(f"{path}: {attr.path} has {v.size} values at time {t:g}, blendShapes "
+                                     f"names {len(order)}")
+                for n, w in zip(order, v):
+                    if n not in names:
+                        raise InputError(f"{path}: {attr.path} keys {n!r}, not a parameter of the character")
+                    keys.setdefault(float(t), {})[n] = float(w)
+        elif attr.name in names:
+            for t in layer.ListTimeSamplesForPath(attr.path):
+                v = layer.QueryTimeSample(attr.path, t)
+                try:
+                    value = float(v)
+                except (TypeError, ValueError):
+                    raise InputError(f"{path}: {attr.path} at time {t:g} is not a number") from None
+                keys.setdefault(float(t), {})[attr.name] = value
+    if not keys:
+        raise InputError(f"{path}: no time-sampled keys of the character's parameters on {anim_path}")
+    for t, vals in keys.items():
+        bad = [n for n, v in vals.items() if not math.isfinite(v)]
+        if bad:
+            raise InputError(f"{path}: key of {bad[0]} at time {t:g} is not finite")
+    return dict(sorted(keys.items()))

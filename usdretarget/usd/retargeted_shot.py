@@ -1,4 +1,4 @@
-"""What the pictures show, read from a retargeted shot (no drawing here).
+"""A retargeted shot read as arrays for the pictures of `usdretarget plot` (no drawing here).
 
 * :func:`load_retargeted` opens a shot's run output (``SHOT_retargeted.usda``, with the labels layer composed in)
   and reads the retargeted curves, their ``retarget:stddev`` and the per-frame ``retarget:variance``.
