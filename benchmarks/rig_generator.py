@@ -29,20 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from usdretarget.usd.channel_map import ARKIT_NAMES
+
 __all__ = ["Warp", "RigParameter", "RigOutput", "Rig", "make_rig", "ARKIT_NAMES", "UNITS"]
 
-#: The 52 ARKit blend-shape coefficients (Apple's order); the default input names of a rig.
-ARKIT_NAMES = (
-    "eyeBlinkLeft", "eyeLookDownLeft", "eyeLookInLeft", "eyeLookOutLeft", "eyeLookUpLeft", "eyeSquintLeft",
-    "eyeWideLeft", "eyeBlinkRight", "eyeLookDownRight", "eyeLookInRight", "eyeLookOutRight", "eyeLookUpRight",
-    "eyeSquintRight", "eyeWideRight", "jawForward", "jawLeft", "jawRight", "jawOpen", "mouthClose",
-    "mouthFunnel", "mouthPucker", "mouthLeft", "mouthRight", "mouthSmileLeft", "mouthSmileRight",
-    "mouthFrownLeft", "mouthFrownRight", "mouthDimpleLeft", "mouthDimpleRight", "mouthStretchLeft",
-    "mouthStretchRight", "mouthRollLower", "mouthRollUpper", "mouthShrugLower", "mouthShrugUpper",
-    "mouthPressLeft", "mouthPressRight", "mouthLowerDownLeft", "mouthLowerDownRight", "mouthUpperUpLeft",
-    "mouthUpperUpRight", "browDownLeft", "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight",
-    "cheekPuff", "cheekSquintLeft", "cheekSquintRight", "noseSneerLeft", "noseSneerRight", "tongueOut",
-)
+#: The 52 ARKit blend-shape coefficients (Apple's order) are the default input names of a rig.
 UNITS = ("deg", "cm", "weight", "slider", "ratio", "percent")
 SHAPES = ("power", "tanh", "logistic", "smoothstep", "piecewise")
 

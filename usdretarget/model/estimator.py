@@ -155,22 +155,14 @@ class RetargetEstimator:
 
     def save(self, path) -> Path:
         """Write the fitted model to an .npz file (no pickles).  Returns the path written."""
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path.with_name(path.name + ".npz")
-        np.savez(path, **{k: np.asarray(v) for k, v in self.to_arrays().items()})
-        return path
+        return save_npz(path, self.to_arrays())
 
     @classmethod
     def load(cls, path):
         """Read a model written by :meth:`save` (either family; see ``Retargeter.load``)."""
         from .retargeter import Retargeter
 
-        path = Path(path)
-        if not path.exists():
-            raise ValueError(f"path {str(path)!r} does not exist")
-        with np.load(path, allow_pickle=False) as z:
-            return Retargeter.from_arrays({k: z[k] for k in z.files}, estimator_class=cls)
+        return Retargeter.from_arrays(load_npz(path), estimator_class=cls)
 
     @classmethod
     def from_arrays(cls, d: dict):
@@ -178,6 +170,24 @@ class RetargetEstimator:
         from .retargeter import Retargeter
 
         return Retargeter.from_arrays(d, estimator_class=cls)
+
+
+def save_npz(path, arrays: dict) -> Path:
+    """Write a model's flat ``to_arrays`` dict to an .npz file (no pickles; ``.npz`` added when missing)."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    np.savez(path, **{k: np.asarray(v) for k, v in arrays.items()})
+    return path
+
+
+def load_npz(path) -> dict:
+    """The flat dict an .npz written by :func:`save_npz` holds (no pickles); ValueError when the file is missing."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"path {str(path)!r} does not exist")
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
 
 
 def check_finite_positive(v, name: str) -> float:

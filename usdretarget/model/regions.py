@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .estimator import FORMAT_VERSION, jsonable
+from .estimator import FORMAT_VERSION, jsonable, load_npz, save_npz
 from .retargeter import Retargeter, resolve_config
 from .validation import check_frames, check_matrix, check_same_rows
 
@@ -366,20 +366,12 @@ class RegionRetargeter:
 
     def save(self, path) -> Path:
         """Write the fitted model to an .npz file (no pickles).  Returns the path written."""
-        path = Path(path)
-        if path.suffix != ".npz":
-            path = path.with_name(path.name + ".npz")
-        np.savez(path, **{k: np.asarray(v) for k, v in self.to_arrays().items()})
-        return path
+        return save_npz(path, self.to_arrays())
 
     @classmethod
     def load(cls, path) -> "RegionRetargeter":
         """Read a model written by :meth:`save`."""
-        path = Path(path)
-        if not path.exists():
-            raise ValueError(f"path {str(path)!r} does not exist")
-        with np.load(path, allow_pickle=False) as z:
-            return cls.from_arrays({k: z[k] for k in z.files})
+        return cls.from_arrays(load_npz(path))
 
 
 # ----------------------------------------------------------------------------------------------- helpers

@@ -17,11 +17,10 @@ from __future__ import annotations
 import abc
 import inspect
 import json
-from pathlib import Path
 
 import numpy as np
 
-from .estimator import FORMAT_VERSION
+from .estimator import FORMAT_VERSION, load_npz
 from .generative.estimator import DEFAULT_TEMPORAL_SIGMA, GENERATIVE_PARAMS, GenerativeEstimator
 from .sgplvm.estimator import GPLVM_PARAMS, SGPLVMEstimator, child_seeds
 from .sgplvm.source_map import DEFAULT_SIGMA_T_N
@@ -131,12 +130,7 @@ class Retargeter(abc.ABC):
     @staticmethod
     def load(path):
         """Read a model written by ``save`` (an .npz, no pickles)."""
-        path = Path(path)
-        if not path.exists():
-            raise ValueError(f"path {str(path)!r} does not exist")
-        with np.load(path, allow_pickle=False) as z:
-            d = {k: z[k] for k in z.files}
-        return Retargeter.from_arrays(d)
+        return Retargeter.from_arrays(load_npz(path))
 
     @staticmethod
     def from_generative(gen, **kwargs) -> GenerativeEstimator:
