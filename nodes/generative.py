@@ -213,8 +213,8 @@ class FitBlend(Node):
     type_name = "FitBlend"
     version = 1
     doc = ("Stack a kernel ridge regressor from the markers with the generative poses, per channel by leave-one-out "
-           "over the labelled pairs (skipped with fewer than 3); outputs the fitted model with its blend and writes the model "
-           "layer.  enable=false: the linear map's model unchanged.")
+           "over the labelled pairs (skipped with fewer than 3); outputs the fitted model with its blend and writes "
+           "the model layer.  enable=false: the linear map's model unchanged.")
     inputs = (
         Port("training", "TrainingData", required=True),
         Port("targets", "StandardizedTargets", required=True),

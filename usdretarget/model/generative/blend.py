@@ -195,8 +195,13 @@ def fit_blend(X_l, Yn_l, pca: MarkerPCA, Z_gen_loo, lo, hi, *, channel_weights=N
 def generative_loo_poses(gen, X_l, Yn_l) -> np.ndarray:
     """The averaged maps' leave-one-out poses (l, d) of a fitted GenerativeRetargeter ``gen`` on its labelled pairs
     X_l (l, dx), Yn_l (l, d): each averaged setting's bounded MAP of every left-out pair (``loo_predictions``),
-    mixed with the averaging weights."""
+    mixed with the averaging weights.  A model fitted in this process kept them from its fit
+    (``MapEnsemble.loo_poses``); a loaded one recomputes them."""
     from .fit import loo_predictions
+
+    kept = getattr(gen.map_, "loo_poses", None)
+    if kept is not None and kept.shape == Yn_l.shape:
+        return kept
 
     features = np.diag(gen.relevance_) if gen.channel_weighting == "range" else None
     maps = gen.map_.maps

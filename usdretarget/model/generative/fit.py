@@ -60,8 +60,10 @@ class LinearMap:
 class MapEnsemble:
     """The averaged maps: maps (K LinearMaps, best first), weights (K,) summing to 1, scale (d,) the per-channel
     calibration of the total variance (1: uncalibrated); design / penalties / map_weight: what the per-frame
-    variance of the map's own uncertainty needs (``map_variance``; None / 0: the Laplace variance alone).  W / b are the weighted mean map (the expected markers),
-    noise / tau those of the best setting."""
+    variance of the map's own uncertainty needs (``map_variance``; None / 0: the Laplace variance alone);
+    loo_poses: the averaged leave-one-out poses of the labelled pairs, kept from the fit for the blend step (not
+    saved; None after loading).  W / b are the weighted mean map (the expected markers), noise / tau those of the
+    best setting."""
 
     maps: list
     weights: np.ndarray
@@ -70,6 +72,7 @@ class MapEnsemble:
     penalties: np.ndarray | None = None  # (K, p) each map's ridge penalties λ / v_j
     map_weight: float = 0.0  # α: weight of the map's own (ridge posterior) variance in the total
     features: np.ndarray | None = None  # (d, d) F of the regressors z Fᵀ (None: identity)
+    loo_poses: np.ndarray | None = None  # (l, d) averaged leave-one-out poses (standardised), from the fit only
 
     @property
     def W(self) -> np.ndarray:
@@ -304,13 +307,15 @@ def fit_map(X_l, Yn_l, pca: MarkerPCA, prior: PosePrior, lo, hi, *, features=Non
     if progress is not None and noise is not None:
         progress(1, 1)
     maps = [fit_linear_map(X_l, Yn_l, pca, noise=noises[a], tau=taus[b], features=features) for a, b in settings]
-    scale, alpha = np.ones(d), 0.0
+    scale, alpha, loo_poses = np.ones(d), 0.0, None
     pens = np.stack([taus[b] * pca_penalty_scale(pca) for _, b in settings])  # (K, p)
     if Zsel is not None:
-        scale = variance_scale(np.einsum("k,kid->id", w, Zsel) - Yn_l, np.einsum("k,kid->id", w, Vsel))
+        loo_poses = np.einsum("k,kid->id", w, Zsel)
+        scale = variance_scale(loo_poses - Yn_l, np.einsum("k,kid->id", w, Vsel))
         alpha = MAP_WEIGHT
     log.debug("generative fit: l=%d, %d PCs, %d map(s), best noise=%.3g, tau=%.3g", l, pca.variances.size,
               len(maps), maps[0].noise, maps[0].tau)
     return MapEnsemble(maps=maps, weights=np.asarray(w, dtype=np.float64), scale=scale,
                        design=_features(Yn_l, features), penalties=pens, map_weight=alpha,
-                       features=None if features is None else np.asarray(features, dtype=np.float64)), scores
+                       features=None if features is None else np.asarray(features, dtype=np.float64),
+                       loo_poses=loo_poses), scores
