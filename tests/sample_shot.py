@@ -23,3 +23,13 @@ def copy_sample_shot(dest: Path, *, paper_graph: bool = False) -> Path:
         text = text.replace("PaperGraph", "Graph").replace("shot_paper_model.usdc", "shot_model.usdc")
         (dest / "graph.usda").write_text(text, encoding="utf-8")
     return dest / "shot.usda"
+
+
+def run_sample_shot(folder: Path) -> Path:
+    """Copy the sample shot into ``folder`` and run it once (model layer and output pair written); returns the
+    shot's root layer."""
+    from usdretarget.cli import main
+
+    shot = copy_sample_shot(folder)
+    assert main(["-q", "run", str(shot), "--no-progress"]) == 0
+    return shot

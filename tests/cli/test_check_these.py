@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 from pxr import Usd
-from sample_shot import copy_sample_shot
+from sample_shot import copy_sample_shot, run_sample_shot
 
 from usdretarget.cli import main
 from usdretarget.errors import InputError
@@ -15,9 +15,7 @@ from usdretarget.usd.check_frames import check_frames, compact_ranges, top_varia
 
 @pytest.fixture(scope="module")
 def ran(tmp_path_factory):
-    shot = copy_sample_shot(tmp_path_factory.mktemp("checkthese") / "shot")
-    assert main(["-q", "run", str(shot), "--no-progress"]) == 0
-    return shot
+    return run_sample_shot(tmp_path_factory.mktemp("checkthese") / "shot")
 
 
 def _written_variance(shot):

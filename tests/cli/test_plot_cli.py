@@ -6,16 +6,14 @@ import struct
 import sys
 
 import pytest
-from sample_shot import copy_sample_shot
+from sample_shot import copy_sample_shot, run_sample_shot
 
 from usdretarget.cli import main
 
 
 @pytest.fixture(scope="module")
 def ran(tmp_path_factory):
-    shot = copy_sample_shot(tmp_path_factory.mktemp("plotcli") / "shot")
-    assert main(["-q", "run", str(shot), "--no-progress"]) == 0
-    return shot
+    return run_sample_shot(tmp_path_factory.mktemp("plotcli") / "shot")
 
 
 def _size(path):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from pxr import Sdf, Usd, Vt
 
-from sample_shot import copy_sample_shot
+from sample_shot import copy_sample_shot, run_sample_shot
 from usdretarget.cli import main
 
 ANIM = "/Character/Anim"
@@ -26,9 +26,7 @@ def _hashes(folder: Path) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def ran(tmp_path_factory):
     """The sample shot after one `usdretarget run` (model layer and output pair written)."""
-    shot = copy_sample_shot(tmp_path_factory.mktemp("ran") / "shot")
-    assert main(["run", str(shot), "--no-progress"]) == 0
-    return shot
+    return run_sample_shot(tmp_path_factory.mktemp("ran") / "shot")
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from pxr import Sdf, Usd, Vt
 
-from sample_shot import copy_sample_shot
+from sample_shot import run_sample_shot
 from usdretarget.cli import main
 from usdretarget.usd.posing_layer import add_posing_layer
 
@@ -21,9 +21,7 @@ ANIM = "/Character/Anim"
 
 @pytest.fixture(scope="module")
 def ran(tmp_path_factory):
-    shot = copy_sample_shot(tmp_path_factory.mktemp("ran") / "shot")
-    assert main(["run", str(shot), "--no-progress"]) == 0
-    return shot
+    return run_sample_shot(tmp_path_factory.mktemp("ran") / "shot")
 
 
 @pytest.fixture

@@ -3,7 +3,7 @@ checked against UsdSkel's own blend-shape evaluation."""
 
 import numpy as np
 import pytest
-from plot_shot import run_sample_shot
+from sample_shot import run_sample_shot
 from pxr import Usd, UsdGeom, UsdSkel, Vt
 
 from usdretarget.errors import InputError

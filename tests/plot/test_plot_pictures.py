@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from plot_shot import run_sample_shot
+from sample_shot import run_sample_shot
 
 from usdretarget.plot.curves import curves_size, frame_axis, save_curves
 from usdretarget.usd.retargeted_shot import busiest, capture_at, frame_pose, load_retargeted
